@@ -97,9 +97,7 @@ def rho(pi: Tensor, ref: Tensor, eps: float = 1e-4) -> Tensor:
     return (pi - ref).pow(2).sum(dim=1) / (ref.pow(2).sum(dim=1) + eps)
 
 
-def td_target(
-    reward: Tensor, q_next: Tensor, gamma: float, done: Tensor | None = None
-) -> Tensor:
+def td_target(reward: Tensor, q_next: Tensor, gamma: float, done: Tensor | None = None) -> Tensor:
     """Bootstrapped target of eq. (6): ``r + gamma * (1 - done) * Q(x_{i+1}, pi(x_{i+1}))``.
 
     Computed without gradient: the target is a constant for the critic step.
@@ -184,9 +182,7 @@ def boundary_loss(q_low: Tensor, q_high: Tensor) -> Tensor:
     return q_low.pow(2).mean() + q_high.pow(2).mean()
 
 
-def regularised_actor_loss(
-    q_pi: Tensor, q_ref: Tensor, rho_value: Tensor, alpha: float
-) -> Tensor:
+def regularised_actor_loss(q_pi: Tensor, q_ref: Tensor, rho_value: Tensor, alpha: float) -> Tensor:
     """Actor loss, eqs. (3)-(5): minus the batch mean of the regularised Q-function ``f``.
 
     ``f(x, pi(x)) = Q(x, pi(x)) - alpha * Q(x, pi_hat(x)) * rho(pi(x), pi_hat(x))`` (eq. 4),

@@ -151,9 +151,7 @@ def test_exponential_decay_by_hand():
     # staircase: floor(30000/20000) = 1 -> 0.5 * 0.01 = 0.005
     assert losses.exponential_decay(0.5, 30000, staircase=True) == pytest.approx(0.005)
     # custom rate/period: 1 * 0.5 ** (3/2) = 0.35355339
-    assert losses.exponential_decay(1.0, 3, rate=0.5, period=2) == pytest.approx(
-        math.sqrt(0.125)
-    )
+    assert losses.exponential_decay(1.0, 3, rate=0.5, period=2) == pytest.approx(math.sqrt(0.125))
 
 
 @pytest.mark.parametrize(
