@@ -1,0 +1,244 @@
+"""The car: a pymunk rigid body driven by a two-axle tyre model.
+
+Units are SI throughout (m, s, kg, N, rad). World frame: x east, y north, angle counter-clockwise
+from +x. Car frame: x forward, y left. Positive steering turns left.
+
+The tyre model is a "bicycle" model with one tyre per axle:
+
+* lateral force from the slip angle, linear up to the friction limit (cornering stiffness),
+* longitudinal drive force on the rear axle, limited by engine power and a traction cap,
+* brake force split between the axles,
+* each axle's total force limited by a friction circle of radius ``mu * F_z`` (static loads),
+* aero drag ``0.5 rho CdA v^2`` and rolling resistance ``c_rr m g`` at the centre of mass.
+
+Explicit integration of stiff tyre forces oscillates at low speed, so every force that opposes a
+velocity is capped at what would bring that velocity to zero within one substep.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass, fields
+from pathlib import Path
+
+import pymunk
+
+from regq_envs.assets import resolve_asset
+
+GRAVITY_MPS2 = 9.81
+CAR_FORMAT = "regq-car/1"
+
+
+@dataclass(frozen=True)
+class CarSpec:
+    """Every number of a car, read from ``assets/cars/<name>.json`` (SI units)."""
+
+    name: str
+    mass_kg: float
+    length_m: float
+    width_m: float
+    front_axle_m: float
+    """Distance from the centre of mass forward to the front axle."""
+    rear_axle_m: float
+    """Distance from the centre of mass back to the rear axle."""
+    steer_lock_deg: float
+    """Front-wheel angle at full steering input (before the env's steering range)."""
+    tyre_mu: float
+    cornering_stiffness_per_axle_n_per_rad: float
+    engine_power_w: float
+    max_drive_force_n: float
+    max_brake_force_n: float
+    brake_front_share: float
+    drag_area_m2: float
+    air_density_kg_m3: float
+    rolling_resistance: float
+    grass_mu: float
+    grass_rolling_resistance: float
+    description: str = ""
+
+    @property
+    def wheelbase_m(self) -> float:
+        return self.front_axle_m + self.rear_axle_m
+
+    @classmethod
+    def load(cls, name_or_path: str | os.PathLike[str] = "lynx220") -> CarSpec:
+        """Load a shipped car by name or a car file by path.
+
+        Raises:
+            FileNotFoundError: no such car.
+            ValueError: the file is not valid JSON, lacks a field, or holds a bad number.
+        """
+        path = resolve_asset("cars", name_or_path, ".json")
+        try:
+            raw = json.loads(Path(path).read_text())
+        except (OSError, json.JSONDecodeError) as exc:
+            raise ValueError(f"car file {path} is not readable JSON: {exc}") from exc
+        if not isinstance(raw, dict) or raw.get("format") != CAR_FORMAT:
+            raise ValueError(f"car file {path}: expected a JSON object with format {CAR_FORMAT!r}")
+        return cls.from_dict(raw, source=str(path))
+
+    @classmethod
+    def from_dict(cls, raw: dict[str, object], source: str = "<dict>") -> CarSpec:
+        """Build and validate a spec from a dict (the file's content)."""
+        values: dict[str, object] = {}
+        for f in fields(cls):
+            if f.name not in raw:
+                if f.name == "description":
+                    continue
+                raise ValueError(f"car file {source}: missing field {f.name!r}")
+            values[f.name] = raw[f.name]
+        spec = cls(**values)  # type: ignore[arg-type]
+        spec.validate(source)
+        return spec
+
+    def validate(self, source: str = "<spec>") -> None:
+        """Raise ``ValueError`` naming the first field that is not a positive finite number."""
+        for f in fields(self):
+            if f.name in ("name", "description"):
+                continue
+            value = getattr(self, f.name)
+            if not isinstance(value, int | float) or not math.isfinite(value) or value <= 0:
+                raise ValueError(f"car {source}: {f.name} must be a positive number, got {value!r}")
+        if not 0.0 <= self.brake_front_share <= 1.0:
+            raise ValueError(f"car {source}: brake_front_share must lie in [0, 1]")
+
+
+class Car:
+    """One car in a pymunk space.
+
+    Args:
+        spec: the car's numbers.
+        space: the pymunk space it lives in (walls are static shapes in the same space).
+    """
+
+    def __init__(self, spec: CarSpec, space: pymunk.Space) -> None:
+        self.spec = spec
+        self.space = space
+        s = spec
+        self._load_front_n = s.mass_kg * GRAVITY_MPS2 * s.rear_axle_m / s.wheelbase_m
+        self._load_rear_n = s.mass_kg * GRAVITY_MPS2 * s.front_axle_m / s.wheelbase_m
+        self._mass_front = self._load_front_n / GRAVITY_MPS2
+        self._mass_rear = self._load_rear_n / GRAVITY_MPS2
+        self._steer_lock_rad = math.radians(s.steer_lock_deg)
+        moment = pymunk.moment_for_box(s.mass_kg, (s.length_m, s.width_m))
+        self.body = pymunk.Body(s.mass_kg, moment)
+        self.shape = pymunk.Poly.create_box(self.body, (s.length_m, s.width_m), radius=0.05)
+        self.shape.friction = 0.6
+        self.shape.elasticity = 0.1
+        space.add(self.body, self.shape)
+
+    # -- state -------------------------------------------------------------------------------
+    def place(self, x_m: float, y_m: float, heading_rad: float) -> None:
+        """Put the car at rest at a pose; forgets all contact history with the walls."""
+        self.space.remove(self.body, self.shape)
+        self.body.position = (x_m, y_m)
+        self.body.angle = heading_rad
+        self.body.velocity = (0.0, 0.0)
+        self.body.angular_velocity = 0.0
+        self.body.force = (0.0, 0.0)
+        self.body.torque = 0.0
+        self.space.add(self.body, self.shape)
+
+    @property
+    def speed_mps(self) -> float:
+        vx, vy = self.body.velocity
+        return math.hypot(vx, vy)
+
+    # -- dynamics ----------------------------------------------------------------------------
+    def apply_controls(
+        self,
+        steer: float,
+        throttle: float,
+        brake: float,
+        front_on_grass: bool,
+        rear_on_grass: bool,
+        dt_s: float,
+    ) -> None:
+        """Set this substep's total force and torque on the body (pymunk clears them per step).
+
+        Args:
+            steer: steering input in [-1, 1] of full lock (positive = left).
+            throttle: in [0, 1].
+            brake: in [0, 1].
+            front_on_grass, rear_on_grass: surface under each axle.
+            dt_s: the substep length that caps the damping forces.
+        """
+        s = self.spec
+        body = self.body
+        theta = body.angle
+        cos_t, sin_t = math.cos(theta), math.sin(theta)
+        vx, vy = body.velocity
+        omega = body.angular_velocity
+        delta = steer * self._steer_lock_rad
+
+        fx_total = 0.0
+        fy_total = 0.0
+        torque = 0.0
+
+        speed = math.hypot(vx, vy)
+
+        for is_front in (True, False):
+            arm = s.front_axle_m if is_front else -s.rear_axle_m
+            # velocity of the axle point: v + omega x r, r = arm * (cos, sin)
+            rx, ry = arm * cos_t, arm * sin_t
+            pvx = vx - omega * ry
+            pvy = vy + omega * rx
+            wheel_angle = theta + delta if is_front else theta
+            cw, sw = math.cos(wheel_angle), math.sin(wheel_angle)
+            v_long = pvx * cw + pvy * sw
+            v_lat = -pvx * sw + pvy * cw
+            axle_mass = self._mass_front if is_front else self._mass_rear
+            grass = front_on_grass if is_front else rear_on_grass
+            mu = s.grass_mu if grass else s.tyre_mu
+            f_max = mu * (self._load_front_n if is_front else self._load_rear_n)
+
+            # lateral: linear in slip angle, capped by the one-substep damping limit
+            slip = math.atan2(v_lat, max(abs(v_long), 1.0))
+            f_lat = -s.cornering_stiffness_per_axle_n_per_rad * slip
+            f_lat_cap = axle_mass * abs(v_lat) / dt_s
+            f_lat = max(-f_lat_cap, min(f_lat_cap, f_lat))
+
+            # longitudinal: drive (rear), brakes (both), capped so braking never reverses
+            f_long = 0.0
+            if not is_front and throttle > 0.0:
+                f_long += throttle * min(s.engine_power_w / max(v_long, 1.0), s.max_drive_force_n)
+            if brake > 0.0 and v_long != 0.0:
+                share = s.brake_front_share if is_front else 1.0 - s.brake_front_share
+                f_brake = brake * share * s.max_brake_force_n
+                f_brake = min(f_brake, axle_mass * abs(v_long) / dt_s)
+                f_long -= math.copysign(f_brake, v_long)
+
+            # friction circle; the drive force only gets the grip the tyre does not need
+            # sideways (a traction control), while braking shares it proportionally
+            if abs(f_lat) > f_max:
+                f_lat = math.copysign(f_max, f_lat)
+            if f_long > 0.0:
+                f_long = min(f_long, math.sqrt(f_max * f_max - f_lat * f_lat))
+            else:
+                f_norm = math.hypot(f_long, f_lat)
+                if f_norm > f_max:
+                    scale = f_max / f_norm
+                    f_long *= scale
+                    f_lat *= scale
+
+            fwx = f_long * cw - f_lat * sw
+            fwy = f_long * sw + f_lat * cw
+            fx_total += fwx
+            fy_total += fwy
+            torque += rx * fwy - ry * fwx
+
+        # drag and rolling resistance along the velocity, at the centre of mass
+        if speed > 1e-6:
+            crr = s.grass_rolling_resistance if (front_on_grass or rear_on_grass) else (
+                s.rolling_resistance
+            )
+            f_res = 0.5 * s.air_density_kg_m3 * s.drag_area_m2 * speed * speed
+            f_res += crr * s.mass_kg * GRAVITY_MPS2
+            f_res = min(f_res, s.mass_kg * speed / dt_s)
+            fx_total -= f_res * vx / speed
+            fy_total -= f_res * vy / speed
+
+        body.force = (fx_total, fy_total)
+        body.torque = torque

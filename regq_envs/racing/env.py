@@ -1,0 +1,424 @@
+"""``RegQRacing-v0``: pixel top-down racing on pymunk with a reference bot's action in ``info``."""
+
+from __future__ import annotations
+
+import math
+import os
+from collections import deque
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pymunk
+from gymnasium import spaces
+from numpy.typing import NDArray
+
+from regq_envs.racing.bot import BotParams, CarState, SimplixBot
+from regq_envs.racing.car import Car, CarSpec
+from regq_envs.racing.render import TrackImage, ViewRenderer
+from regq_envs.racing.track import Track
+
+CONTROL_DT_S = 0.05
+CONTROLS = ("steer", "steer_pedals")
+OBS_TYPES = ("pixels", "state")
+STATE_LOOKAHEAD_M = (10.0, 25.0, 50.0, 100.0)
+
+
+class RegQRacing(gym.Env[NDArray[Any], NDArray[np.float32]]):
+    """Top-down racing from pixels, with a reference driver's action at every step.
+
+    ## Description
+    A rear-wheel-drive GT car (Speed Dreams' "Lynx 220" numbers, ``assets/cars/lynx220.json``)
+    on a closed circuit, simulated with pymunk at a 20 Hz control rate (``physics_substeps``
+    physics steps per control step). Tyre forces follow a friction-circle model; engine power,
+    brakes, aero drag and rolling resistance act on the car; grass off the tarmac has less grip
+    and more resistance; walls ``wall_margin_m`` outside the road stop the car. A Simplix-style
+    bot (``regq_envs.racing.bot.SimplixBot``) drives a low-curvature racing line and is the
+    reference actor: ``info["reference_action"]`` is what it would do in the current state.
+    This reproduces the set-up of Mukhamediev et al., "Continuous Control with a Combination of
+    Supervised and Reinforcement Learning" (SpeedDreams, Simplix bot, Lynx 220).
+
+    ## Action Space
+    ``Box(-1, 1, (1,), float32)`` with ``control="steer"`` (default, as in the paper: the agent
+    steers and the bot's speed controller works the pedals), or ``Box(-1, 1, (2,), float32)`` =
+    ``[steer, pedal]`` with ``control="steer_pedals"`` (pedal > 0 throttle, < 0 brake). Steering
+    +-1 means +-``steer_range`` of the 45 deg lock (0.25 by default, the paper's bot limit);
+    positive steers left. Finite actions outside [-1, 1] are clipped; NaN/inf actions and wrong
+    shapes raise ``ValueError``.
+
+    ## Observation Space
+    ``obs_type="pixels"`` (default): ``Box(0, 255, (H, W, 3), uint8)``, ``(96, 96)`` by default,
+    a car-centred heading-up view ``view_m`` metres wide with the car at 70% of the height
+    (more road ahead than behind) and a speed bar on the left edge. ``obs_type="state"``:
+    ``Box(-inf, inf, (9,), float32)`` = [speed / 50, lateral offset / half width, heading error
+    (rad), yaw rate (rad/s), lateral velocity (m/s), centre-line curvature x 50 at 10, 25, 50 and
+    100 m ahead].
+
+    ## Rewards
+    The car's speed in m/s (>= 0, so Q >= 0 as the paper assumes); ``info["reward_speed"]`` holds
+    it, and the ``reward_*`` entries of ``info`` sum to the reward. The step on which a recovery
+    happens earns 0 (the car is put back at rest).
+
+    ## Starting State
+    At rest on the start line (centre-line sample 0) facing along the track, with a lateral
+    offset uniform in +-0.5 m and a heading error uniform in +-0.02 rad drawn from
+    ``self.np_random``.
+
+    ## Episode End
+    A continuing task: ``terminated`` is always False (laps do not end it). ``gym.make`` adds a
+    ``TimeLimit`` of 3000 steps (150 s, the paper's L_TESTING_EPISODES), about one lap of the
+    default track for the bot. When the car is stuck (mean speed below ``stuck_speed_mps`` over
+    ``stuck_window_s``) or has left the walled area, it is recovered: put at rest on the nearest
+    centre-line point facing along the track; ``info["recovered"]`` marks that step and
+    ``info["recoveries"]`` counts them. Recovery is instant, so its time is excluded as in the
+    paper.
+
+    ## Info
+    ``reference_action`` (float32, action shape), ``speed_mps``, ``lap`` (completed laps),
+    ``lap_time_s`` (last completed lap, s, or None), ``progress`` (0..1 along the current lap),
+    ``off_track`` (car centre off the tarmac), ``recovered``, ``recoveries``,
+    ``distance_to_centre_m`` (signed, left positive), ``reward_speed``, ``time_s``.
+
+    ## Arguments
+    | name | type | default | meaning |
+    |---|---|---|---|
+    | track | str, path or Track | ``"default"`` | shipped name, track file, ``"procedural:SEED"`` or a ``Track`` |
+    | car | str or path | ``"lynx220"`` | shipped car name or car file |
+    | control | str | ``"steer"`` | ``"steer"`` or ``"steer_pedals"`` |
+    | steer_range | float | 0.25 | fraction of full lock that action +-1 means, in (0, 1] |
+    | obs_type | str | ``"pixels"`` | ``"pixels"`` or ``"state"`` |
+    | obs_size | int or (h, w) | 96 | observation size in pixels |
+    | view_m | float | 64.0 | width of the observed area, metres |
+    | render_mode | str or None | None | ``"rgb_array"``: a 480x480 view for people |
+    | physics_substeps | int | 3 | pymunk steps per 0.05 s control step |
+    | stuck_window_s | float | 3.0 | window of the stuck test, seconds |
+    | stuck_speed_mps | float | 1.0 | mean speed below which the car counts as stuck |
+    | bot_params | BotParams or None | None | tuning of the reference driver |
+
+    ## Version History
+    * v0: first version.
+
+    Example (run as a doctest):
+
+    >>> import gymnasium as gym
+    >>> import regq_envs
+    >>> env = gym.make("RegQRacing-v0")
+    >>> obs, info = env.reset(seed=1)
+    >>> obs.shape, obs.dtype, env.action_space.shape
+    ((96, 96, 3), dtype('uint8'), (1,))
+    >>> obs, reward, terminated, truncated, info = env.step(info["reference_action"])
+    >>> reward == info["reward_speed"], info["lap"], terminated
+    (True, 0, False)
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
+
+    def __init__(
+        self,
+        track: str | os.PathLike[str] | Track = "default",
+        car: str | os.PathLike[str] = "lynx220",
+        control: str = "steer",
+        steer_range: float = 0.25,
+        obs_type: str = "pixels",
+        obs_size: int | tuple[int, int] = 96,
+        view_m: float = 64.0,
+        render_mode: str | None = None,
+        physics_substeps: int = 3,
+        stuck_window_s: float = 3.0,
+        stuck_speed_mps: float = 1.0,
+        bot_params: BotParams | None = None,
+    ) -> None:
+        if control not in CONTROLS:
+            raise ValueError(f"control must be one of {CONTROLS}, got {control!r}")
+        if obs_type not in OBS_TYPES:
+            raise ValueError(f"obs_type must be one of {OBS_TYPES}, got {obs_type!r}")
+        if not (isinstance(steer_range, int | float) and 0 < steer_range <= 1):
+            raise ValueError(f"steer_range must be in (0, 1], got {steer_range!r}")
+        size = (obs_size, obs_size) if isinstance(obs_size, int) else tuple(obs_size)
+        if len(size) != 2 or not all(isinstance(v, int) and 8 <= v <= 1024 for v in size):
+            raise ValueError(f"obs_size must be an int or (h, w) of ints in [8, 1024], "
+                             f"got {obs_size!r}")
+        if not (math.isfinite(view_m) and view_m > 0):
+            raise ValueError(f"view_m must be a positive number of metres, got {view_m!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or one of "
+                             f"{self.metadata['render_modes']}, got {render_mode!r}")
+        if not (isinstance(physics_substeps, int) and 1 <= physics_substeps <= 50):
+            raise ValueError(f"physics_substeps must be an int in [1, 50], "
+                             f"got {physics_substeps!r}")
+        if not (stuck_window_s > 0 and stuck_speed_mps >= 0):
+            raise ValueError("stuck_window_s must be > 0 and stuck_speed_mps >= 0")
+
+        self.track = self._make_track(track)
+        self.car_spec = CarSpec.load(car)
+        self.control = control
+        self.steer_range = float(steer_range)
+        self.obs_type = obs_type
+        self.render_mode = render_mode
+        self.physics_substeps = physics_substeps
+        self._dt_sub = CONTROL_DT_S / physics_substeps
+        self._stuck_len = max(1, int(round(stuck_window_s / CONTROL_DT_S)))
+        self._stuck_speed = float(stuck_speed_mps)
+
+        d = 1 if control == "steer" else 2
+        self.action_space = spaces.Box(-1.0, 1.0, (d,), np.float32)
+        if obs_type == "pixels":
+            self.observation_space = spaces.Box(0, 255, (*size, 3), np.uint8)
+        else:
+            n = 5 + len(STATE_LOOKAHEAD_M)
+            self.observation_space = spaces.Box(-np.inf, np.inf, (n,), np.float32)
+
+        self.bot = SimplixBot(self.track, self.car_spec, self.steer_range, control, bot_params)
+        self._build_world()
+        self._obs_size = size
+        self._view_m = float(view_m)
+        self._view: ViewRenderer | None = None
+        if obs_type == "pixels":
+            self._view = ViewRenderer(TrackImage(self.track, size[1] / view_m), size, view_m,
+                                      0.7, self.car_spec)
+        self._human_view: ViewRenderer | None = None
+        self._state_lookahead = [int(round(m / self.track.ds_m)) for m in STATE_LOOKAHEAD_M]
+        self._curv = self.track.curvature.tolist()
+        self._halfw = (self.track.width / 2).tolist()
+        self._escape = (self.track.width / 2 + self.track.wall_margin_m + 3.0).tolist()
+        self._reset_episode_state()
+
+    # -- construction ------------------------------------------------------------------------
+    @staticmethod
+    def _make_track(track: str | os.PathLike[str] | Track) -> Track:
+        if isinstance(track, Track):
+            return track
+        if isinstance(track, str) and track.startswith("procedural:"):
+            try:
+                seed = int(track.split(":", 1)[1])
+            except ValueError:
+                raise ValueError(f"procedural track needs an integer seed, got {track!r}") from None
+            return Track.procedural(seed)
+        return Track.load(track)
+
+    def _build_world(self) -> None:
+        self.space = pymunk.Space()
+        self.space.gravity = (0.0, 0.0)
+        self.space.iterations = 10
+        static = self.space.static_body
+        walls = []
+        for line in self.track.wall_polylines():
+            n = len(line)
+            for i in range(n):
+                a, b = line[i], line[(i + 1) % n]
+                if np.isfinite(a).all() and np.isfinite(b).all():
+                    seg = pymunk.Segment(static, tuple(a), tuple(b), 1.0)
+                    seg.friction = 0.6
+                    seg.elasticity = 0.1
+                    walls.append(seg)
+        self.space.add(*walls)
+        self.car = Car(self.car_spec, self.space)
+
+    def _reset_episode_state(self) -> None:
+        self._index = 0
+        self._dist_m = 0.0
+        self._last_s = 0.0
+        self._lap = 0
+        self._lap_start_s = 0.0
+        self._last_lap_time: float | None = None
+        self._time_s = 0.0
+        self._recoveries = 0
+        self._speeds: deque[float] = deque(maxlen=self._stuck_len)
+        self._speed_sum = 0.0
+        self._bot_pedal = 0.0
+        self._reference = np.zeros(self.action_space.shape, dtype=np.float32)
+
+    # -- gymnasium API -----------------------------------------------------------------------
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[NDArray[Any], dict[str, Any]]:
+        super().reset(seed=seed)
+        self._reset_episode_state()
+        lateral = float(self.np_random.uniform(-0.5, 0.5))
+        heading_err = float(self.np_random.uniform(-0.02, 0.02))
+        x, y = self.track.xy[0] + self.track.normal[0] * lateral
+        self.car.place(float(x), float(y), self.track.heading_rad(0) + heading_err)
+        self._index = self.track.nearest_index(float(x), float(y))
+        self._last_s = self._s_of(self._index, float(x), float(y))
+        self._dist_m = 0.0
+        self._update_reference()
+        return self._observation(), self._info(speed=0.0, recovered=False)
+
+    def step(
+        self, action: NDArray[np.float32]
+    ) -> tuple[NDArray[Any], float, bool, bool, dict[str, Any]]:
+        a = self._check_action(action)
+        steer = a[0]
+        pedal = a[1] if self.control == "steer_pedals" else self._bot_pedal
+        throttle = pedal if pedal > 0.0 else 0.0
+        brake = -pedal if pedal < 0.0 else 0.0
+        steer_lock_fraction = steer * self.steer_range
+
+        car, track, body = self.car, self.track, self.car.body
+        spec = self.car_spec
+        hw = self._halfw[self._index]
+        for _ in range(self.physics_substeps):
+            x, y = body.position
+            h = body.angle
+            c, s = math.cos(h), math.sin(h)
+            _, lat_f = track.frame(self._index, x + spec.front_axle_m * c, y + spec.front_axle_m * s)
+            _, lat_r = track.frame(self._index, x - spec.rear_axle_m * c, y - spec.rear_axle_m * s)
+            car.apply_controls(steer_lock_fraction, throttle, brake, abs(lat_f) > hw,
+                               abs(lat_r) > hw, self._dt_sub)
+            self.space.step(self._dt_sub)
+        self._time_s += CONTROL_DT_S
+
+        x, y = body.position
+        recovered = False
+        if not (math.isfinite(x) and math.isfinite(y)):
+            recovered = True
+        else:
+            self._index = track.nearest_index(x, y, self._index)
+            _, lateral = track.frame(self._index, x, y)
+            if abs(lateral) > self._escape[self._index]:
+                recovered = True  # through a wall: never let the car leave the world
+        speed = car.speed_mps
+        if not recovered:
+            self._advance_progress(x, y)
+            if len(self._speeds) == self._stuck_len:
+                self._speed_sum -= self._speeds[0]
+            self._speeds.append(speed)
+            self._speed_sum += speed
+            if (len(self._speeds) == self._stuck_len
+                    and self._speed_sum < self._stuck_speed * self._stuck_len):
+                recovered = True
+        if recovered:
+            self._recover()
+            speed = 0.0
+        self._update_reference()
+        reward = float(speed)
+        return self._observation(), reward, False, False, self._info(speed, recovered)
+
+    def render(self) -> NDArray[np.uint8] | None:
+        """A 480x480 RGB view (120 m wide, heading-up) with speed, lap and steering overlays."""
+        if self.render_mode != "rgb_array":
+            return None
+        import cv2
+
+        if self._human_view is None:
+            self._human_view = ViewRenderer(TrackImage(self.track, 4.0), (480, 480), 120.0,
+                                            0.62, self.car_spec)
+        x, y = self.car.body.position
+        frame = self._human_view.render(x, y, self.car.body.angle).copy()
+        lap_time = "-" if self._last_lap_time is None else f"{self._last_lap_time:6.1f} s"
+        lines = [f"{self.car.speed_mps * 3.6:5.0f} km/h", f"lap {self._lap}  last {lap_time}",
+                 f"t {self._time_s:6.1f} s  recoveries {self._recoveries}"]
+        for k, text in enumerate(lines):
+            cv2.putText(frame, text, (10, 24 + 22 * k), cv2.FONT_HERSHEY_SIMPLEX, 0.6,
+                        (255, 255, 255), 2, cv2.LINE_AA)
+        # bot's steering (yellow) on a bar at the bottom
+        u = int(240 + 200 * float(self._reference[0]))
+        cv2.line(frame, (40, 460), (440, 460), (255, 255, 255), 1)
+        cv2.circle(frame, (u, 460), 6, (250, 210, 40), -1)
+        return frame
+
+    # -- internals ---------------------------------------------------------------------------
+    def _check_action(self, action: Any) -> list[float]:
+        try:
+            arr = np.asarray(action, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"action must be numeric with shape {self.action_space.shape}, "
+                             f"got {action!r}") from exc
+        if arr.shape != self.action_space.shape:
+            raise ValueError(f"action must have shape {self.action_space.shape} for "
+                             f"control={self.control!r}, got shape {arr.shape}")
+        if not np.isfinite(arr).all():
+            raise ValueError(f"action must be finite, got {arr.tolist()}")
+        return [min(1.0, max(-1.0, v)) for v in arr.tolist()]
+
+    def _s_of(self, i: int, x: float, y: float) -> float:
+        along, _ = self.track.frame(i, x, y)
+        return float(self.track.s[i]) + along
+
+    def _advance_progress(self, x: float, y: float) -> None:
+        length = self.track.length_m
+        s = self._s_of(self._index, x, y)
+        delta = (s - self._last_s + length / 2) % length - length / 2
+        self._last_s = s
+        self._dist_m += delta
+        if self._dist_m >= (self._lap + 1) * length:
+            self._lap += 1
+            self._last_lap_time = self._time_s - self._lap_start_s
+            self._lap_start_s = self._time_s
+
+    def _recover(self) -> None:
+        body = self.car.body
+        x, y = body.position
+        if math.isfinite(x) and math.isfinite(y):
+            i = self.track.nearest_index(x, y)
+        else:
+            i = self._index
+        cx, cy = self.track.xy[i]
+        self.car.place(float(cx), float(cy), self.track.heading_rad(i))
+        self._index = i
+        s = self._s_of(i, float(cx), float(cy))
+        length = self.track.length_m
+        self._dist_m += (s - self._last_s + length / 2) % length - length / 2
+        self._last_s = s
+        self._recoveries += 1
+        self._speeds.clear()
+        self._speed_sum = 0.0
+
+    def car_state(self) -> CarState:
+        """The car's pose, velocity and nearest centre-line index (what the bot reads)."""
+        body = self.car.body
+        x, y = body.position
+        vx, vy = body.velocity
+        return CarState(x, y, body.angle, vx, vy, self._index)
+
+    def _update_reference(self) -> None:
+        steer, pedal = self.bot.commands(self.car_state())
+        self._bot_pedal = pedal
+        if self.control == "steer":
+            self._reference = np.array([steer], dtype=np.float32)
+        else:
+            self._reference = np.array([steer, pedal], dtype=np.float32)
+
+    def _observation(self) -> NDArray[Any]:
+        body = self.car.body
+        x, y = body.position
+        if self._view is not None:
+            obs = self._view.render(x, y, body.angle)
+            speed_px = min(obs.shape[0], int(self.car.speed_mps / 80.0 * obs.shape[0]))
+            obs[:, :2] = 0
+            if speed_px:
+                obs[obs.shape[0] - speed_px:, :2] = 255
+            return obs.copy()
+        return self._state_vector()
+
+    def _state_vector(self) -> NDArray[np.float32]:
+        body, track, i = self.car.body, self.track, self._index
+        x, y = body.position
+        vx, vy = body.velocity
+        h = body.angle
+        _, lateral = track.frame(i, x, y)
+        heading_err = (h - track.heading_rad(i) + math.pi) % (2 * math.pi) - math.pi
+        v_lat = -vx * math.sin(h) + vy * math.cos(h)
+        n = track.n
+        ahead = [self._curv[(i + k) % n] * 50.0 for k in self._state_lookahead]
+        return np.array([self.car.speed_mps / 50.0, lateral / self._halfw[i], heading_err,
+                         body.angular_velocity, v_lat, *ahead], dtype=np.float32)
+
+    def _info(self, speed: float, recovered: bool) -> dict[str, Any]:
+        x, y = self.car.body.position
+        _, lateral = self.track.frame(self._index, x, y)
+        length = self.track.length_m
+        progress = min(max(self._dist_m / length - self._lap, 0.0), 1.0)
+        return {
+            "reference_action": self._reference.copy(),
+            "speed_mps": float(speed),
+            "lap": self._lap,
+            "lap_time_s": self._last_lap_time,
+            "progress": progress,
+            "off_track": abs(lateral) > self._halfw[self._index],
+            "recovered": recovered,
+            "recoveries": self._recoveries,
+            "distance_to_centre_m": float(lateral),
+            "reward_speed": float(speed),
+            "time_s": self._time_s,
+        }
