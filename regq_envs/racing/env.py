@@ -50,9 +50,9 @@ class RegQRacing(gym.Env[NDArray[Any], NDArray[np.float32]]):
     ``obs_type="pixels"`` (default): ``Box(0, 255, (H, W, 3), uint8)``, ``(96, 96)`` by default,
     a car-centred heading-up view ``view_m`` metres wide with the car at 70% of the height
     (more road ahead than behind) and a speed bar on the left edge. ``obs_type="state"``:
-    ``Box(-inf, inf, (9,), float32)`` = [speed / 50, lateral offset / half width, heading error
-    (rad), yaw rate (rad/s), lateral velocity (m/s), centre-line curvature x 50 at 10, 25, 50 and
-    100 m ahead].
+    ``Box(-high, high, (9,), float32)`` = [speed / 50, lateral offset / half width, heading
+    error (rad), yaw rate (rad/s), lateral velocity (m/s), centre-line curvature x 50 at 10, 25,
+    50 and 100 m ahead], each clipped to ``high`` = [4, 5, pi, 20, 100, 50, 50, 50, 50].
 
     ## Rewards
     The car's speed in m/s (>= 0, so Q >= 0 as the paper assumes); ``info["reward_speed"]`` holds
@@ -165,8 +165,10 @@ class RegQRacing(gym.Env[NDArray[Any], NDArray[np.float32]]):
         if obs_type == "pixels":
             self.observation_space = spaces.Box(0, 255, (*size, 3), np.uint8)
         else:
-            n = 5 + len(STATE_LOOKAHEAD_M)
-            self.observation_space = spaces.Box(-np.inf, np.inf, (n,), np.float32)
+            high = np.array([4.0, 5.0, math.pi, 20.0, 100.0] + [50.0] * len(STATE_LOOKAHEAD_M),
+                            dtype=np.float32)
+            self.observation_space = spaces.Box(-high, high, dtype=np.float32)
+            self._state_high = high
 
         self.bot = SimplixBot(self.track, self.car_spec, self.steer_range, control, bot_params)
         self._build_world()
@@ -401,8 +403,9 @@ class RegQRacing(gym.Env[NDArray[Any], NDArray[np.float32]]):
         v_lat = -vx * math.sin(h) + vy * math.cos(h)
         n = track.n
         ahead = [self._curv[(i + k) % n] * 50.0 for k in self._state_lookahead]
-        return np.array([self.car.speed_mps / 50.0, lateral / self._halfw[i], heading_err,
-                         body.angular_velocity, v_lat, *ahead], dtype=np.float32)
+        vec = np.array([self.car.speed_mps / 50.0, lateral / self._halfw[i], heading_err,
+                        body.angular_velocity, v_lat, *ahead], dtype=np.float32)
+        return np.clip(vec, -self._state_high, self._state_high)
 
     def _info(self, speed: float, recovered: bool) -> dict[str, Any]:
         x, y = self.car.body.position

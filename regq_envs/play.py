@@ -1,0 +1,111 @@
+"""Drive ``RegQRacing-v0`` with the bot or random actions; record MP4 video and PNG views.
+
+    python -m regq_envs.play                      # bot, default track, 3000 steps -> videos/
+    python -m regq_envs.play --policy random --steps 600 --track technical
+    python -m regq_envs.play --episodes 5 --no-video   # the bot's Table-II-style returns
+
+Writes ``<out>/<name>.mp4`` (the 480x480 view for people, 20 fps), ``<out>/<name>_view.png``
+(that view at the last step) and ``<out>/<name>_obs.png`` (the agent's 96x96 observation,
+upscaled 4x), and prints each episode's total reward, laps, best lap time and recoveries.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+import cv2
+import gymnasium as gym
+import numpy as np
+from tqdm import tqdm
+
+import regq_envs  # noqa: F401  (registers the ids)
+
+
+def run_episode(
+    env: gym.Env[Any, Any],
+    policy: str,
+    seed: int,
+    writer: cv2.VideoWriter | None = None,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Run one episode to truncation; returns its total reward, laps, lap times, recoveries."""
+    obs, info = env.reset(seed=seed)
+    env.action_space.seed(seed)
+    total, steps, lap_times = 0.0, 0, []
+    done = False
+    bar = tqdm(desc=f"episode seed={seed}", unit="step", disable=not progress,
+               total=env.spec.max_episode_steps if env.spec else None)
+    while not done:
+        action = info["reference_action"] if policy == "bot" else env.action_space.sample()
+        obs, reward, terminated, truncated, info = env.step(action)
+        total += float(reward)
+        steps += 1
+        if info["lap_time_s"] is not None and (not lap_times or info["lap"] > len(lap_times)):
+            lap_times.append(round(float(info["lap_time_s"]), 2))
+        if writer is not None:
+            writer.write(cv2.cvtColor(env.render(), cv2.COLOR_RGB2BGR))
+        bar.update(1)
+        done = terminated or truncated
+    bar.close()
+    return {"seed": seed, "total_reward": round(total, 2), "steps": steps, "laps": info["lap"],
+            "lap_times_s": lap_times, "recoveries": info["recoveries"], "last_obs": obs}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--policy", choices=("bot", "random"), default="bot")
+    parser.add_argument("--track", default="default",
+                        help="shipped name, track file or procedural:SEED")
+    parser.add_argument("--control", choices=("steer", "steer_pedals"), default="steer")
+    parser.add_argument("--steps", type=int, default=3000, help="steps per episode")
+    parser.add_argument("--episodes", type=int, default=1)
+    parser.add_argument("--seed", type=int, default=0, help="seed of the first episode")
+    parser.add_argument("--out", type=Path, default=Path("videos"))
+    parser.add_argument("--no-video", action="store_true", help="only print the returns")
+    parser.add_argument("--json", type=Path, default=None, help="also write the returns here")
+    args = parser.parse_args(argv)
+    if args.steps < 1 or args.episodes < 1:
+        parser.error("--steps and --episodes must be >= 1")
+
+    env = gym.make("RegQRacing-v0", track=args.track, control=args.control,
+                   max_episode_steps=args.steps, render_mode="rgb_array")
+    track_name = env.unwrapped.track.name
+    name = f"{args.policy}_{Path(str(track_name)).stem.replace(':', '_')}"
+    results = []
+    for k in range(args.episodes):
+        writer = None
+        if not args.no_video:
+            args.out.mkdir(parents=True, exist_ok=True)
+            video = args.out / (f"{name}.mp4" if args.episodes == 1 else f"{name}_{k}.mp4")
+            writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"mp4v"),
+                                     env.metadata["render_fps"], (480, 480))
+            if not writer.isOpened():
+                raise RuntimeError(f"OpenCV cannot write {video} (no mp4v codec?)")
+        res = run_episode(env, args.policy, args.seed + k, writer)
+        if writer is not None:
+            writer.release()
+            cv2.imwrite(str(args.out / f"{name}_view.png"),
+                        cv2.cvtColor(env.render(), cv2.COLOR_RGB2BGR))
+            big = cv2.resize(res["last_obs"], None, fx=4, fy=4, interpolation=cv2.INTER_NEAREST)
+            cv2.imwrite(str(args.out / f"{name}_obs.png"), cv2.cvtColor(big, cv2.COLOR_RGB2BGR))
+            print(f"wrote {video}")
+        res.pop("last_obs")
+        results.append(res)
+        print(json.dumps(res))
+    totals = np.array([r["total_reward"] for r in results])
+    summary = {"policy": args.policy, "track": str(track_name), "steps": args.steps,
+               "episodes": results, "mean": round(float(totals.mean()), 2),
+               "max": round(float(totals.max()), 2)}
+    print(f"total reward over {len(results)} episode(s): mean {summary['mean']:.1f}, "
+          f"max {summary['max']:.1f}")
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(summary, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
