@@ -26,8 +26,29 @@ def register_racing() -> None:
 
 
 def register_labelled() -> None:
-    """Register the labelled MuJoCo / gymnasium-robotics ids (see ``regq_envs.labels``)."""
-    # Filled in by the MuJoCo track (LabelWrapper); keep each id's kwargs here.
+    """Register the labelled MuJoCo / gymnasium-robotics ids (see ``regq_envs.labels``).
+
+    Each id makes its base task through ``regq_envs.labels:make_labelled`` and labels it with
+    the shipped reference. Nothing here imports mujoco or gymnasium-robotics: the v5 specs are
+    gymnasium's own (lazy entry points); the Fetch id's episode length is written out because
+    gymnasium-robotics registers its ids only when imported. ``FetchReach-v4`` is the newest
+    FetchReach that gymnasium-robotics 1.4.x registers (v1 is the old mujoco-py one).
+    """
+    # Local import: labels.py only imports numpy/gymnasium, but keep the face of this module thin.
+    from regq_envs.labels import LABELLED_TASKS
+
+    fetch_max_episode_steps = 50  # gymnasium-robotics 1.4: FetchReach-v4 max_episode_steps
+    for env_id, (base_id, _) in LABELLED_TASKS.items():
+        if base_id.startswith("Fetch"):
+            max_steps: int | None = fetch_max_episode_steps
+        else:
+            max_steps = gym.spec(base_id).max_episode_steps
+        _register_once(
+            env_id,
+            entry_point="regq_envs.labels:make_labelled",
+            kwargs={"base_id": base_id},
+            max_episode_steps=max_steps,
+        )
 
 
 def register_all() -> None:
