@@ -1,4 +1,4 @@
-"""Where regq's data files live: the ``assets/`` folder, installed as the package ``regq_assets``."""
+"""Where regq's data files live: ``assets/``, installed as the package ``regq_assets``."""
 
 from __future__ import annotations
 

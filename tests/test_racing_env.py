@@ -98,11 +98,11 @@ def test_pickle_roundtrip():
 def test_info_contract_and_reward_parts(control):
     env = gym.make("RegQRacing-v0", control=control)
     obs, info = env.reset(seed=0)
-    assert INFO_KEYS <= info.keys()
+    assert info.keys() >= INFO_KEYS
     env.action_space.seed(0)
     for _ in range(200):
         obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
-        assert INFO_KEYS <= info.keys()
+        assert info.keys() >= INFO_KEYS
         ref = info["reference_action"]
         assert ref.shape == env.action_space.shape and ref.dtype == np.float32
         assert env.action_space.contains(ref)

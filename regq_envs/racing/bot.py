@@ -2,7 +2,8 @@
 
 The bot is deliberately good, not optimal: its line minimises curvature (not lap time), its speed
 profile uses a fraction of the tyres' grip and a conservative braking rate, and its steering is a
-plain pure-pursuit follower. That leaves room for RL to beat it, which is the paper's point.
+pure-pursuit follower with an understeer feed-forward. That leaves room for RL to beat it, which
+is the paper's point.
 
 Usage as a policy on its own (``info["reference_action"]`` is the same thing)::
 
@@ -41,7 +42,7 @@ class BotParams:
     top_speed_mps: float = 75.0
     lookahead_base_m: float = 8.0
     """Pure-pursuit look-ahead at standstill."""
-    lookahead_gain_s: float = 1.1
+    lookahead_gain_s: float = 0.5
     """Extra look-ahead per m/s of speed."""
     offset_gain_rad_per_m: float = 0.01
     """Steering correction per metre of lateral offset from the racing line (at low speed)."""
@@ -65,24 +66,30 @@ class CarState:
     index: int
 
 
-def racing_line_offsets(track: Track, edge_margin_m: float, iterations: int = 3000) -> NDArray:
-    """Lateral offsets (n,) of a low-curvature line inside the road, metres (left positive).
+def racing_line_offsets(track: Track, edge_margin_m: float, iterations: int = 1500) -> NDArray:
+    """Lateral offsets (n,) of a minimum-curvature line inside the road, metres (left positive).
 
-    An elastic band: every point is pulled to the mean of its neighbours (which lowers the
-    curvature) and projected back into ``|offset| <= width/2 - edge_margin``. Run coarse first
-    (10 m spacing) so long bends converge, then refined at full resolution.
+    Minimises the sum of squared second differences of the line's points (a discrete bending
+    energy, proportional to the summed squared curvature at equal spacing) subject to
+    ``|offset| <= width/2 - edge_margin``, by accelerated projected gradient descent (FISTA).
+    It runs on a 10 m grid first, so whole bends converge, and is refined at full resolution.
     """
     limit = np.maximum(track.width / 2 - edge_margin_m, 0.0)
-    step = max(1, int(round(10.0 / track.ds_m)))
+    step = max(1, round(10.0 / track.ds_m))
     offsets = np.zeros(track.n)
-    for stride, iters in ((step, iterations), (1, iterations // 6)):
+    for stride, iters in ((step, iterations), (1, iterations // 3)):
         idx = np.arange(0, track.n, stride)
         c, nrm, lim = track.xy[idx], track.normal[idx], limit[idx]
         o = offsets[idx]
+        o_prev, t = o.copy(), 1.0
         for _ in range(iters):
-            p = c + nrm * o[:, None]
-            target = 0.5 * (np.roll(p, 1, axis=0) + np.roll(p, -1, axis=0))
-            o = np.clip(np.einsum("ij,ij->i", target - c, nrm), -lim, lim)
+            t_next = 0.5 * (1.0 + math.sqrt(1.0 + 4.0 * t * t))
+            y = o + ((t - 1.0) / t_next) * (o - o_prev)
+            p = c + nrm * y[:, None]
+            d = np.roll(p, 1, axis=0) - 2.0 * p + np.roll(p, -1, axis=0)
+            grad_p = 2.0 * (np.roll(d, 1, axis=0) - 2.0 * d + np.roll(d, -1, axis=0))
+            grad = np.einsum("ij,ij->i", grad_p, nrm)
+            o_prev, o, t = o, np.clip(y - grad / 32.0, -lim, lim), t_next
         # back to full resolution (periodic linear interpolation)
         s_idx = np.concatenate([idx, [track.n]])
         offsets = np.interp(np.arange(track.n), s_idx, np.concatenate([o, o[:1]]))
@@ -160,6 +167,11 @@ class SimplixBot:
         self._off = self.offsets.tolist()
         self._v = self.target_speed.tolist()
         self._lock_rad = math.radians(car.steer_lock_deg) * steer_range
+        # understeer gradient of the bicycle model: m_front / C_front - m_rear / C_rear
+        mass_front = car.mass_kg * car.rear_axle_m / car.wheelbase_m
+        mass_rear = car.mass_kg * car.front_axle_m / car.wheelbase_m
+        self._understeer_rad_per_mps2 = (mass_front / car.cornering_stiffness_front_n_per_rad
+                                         - mass_rear / car.cornering_stiffness_rear_n_per_rad)
 
     def commands(self, state: CarState) -> tuple[float, float]:
         """(steer, pedal) in [-1, 1]: steer in units of the steering range, pedal > 0 throttle."""
@@ -171,19 +183,22 @@ class SimplixBot:
         rear_x = state.x_m - car.rear_axle_m * cos_h
         rear_y = state.y_m - car.rear_axle_m * sin_h
         lookahead = p.lookahead_base_m + p.lookahead_gain_s * speed
-        j = (state.index + int(round(lookahead / track.ds_m))) % n
+        j = (state.index + round(lookahead / track.ds_m)) % n
         dx, dy = self._lx[j] - rear_x, self._ly[j] - rear_y
         fwd = dx * cos_h + dy * sin_h
         left = -dx * sin_h + dy * cos_h
         dist2 = max(fwd * fwd + left * left, 1e-6)
-        delta = math.atan(2.0 * car.wheelbase_m * left / dist2)
+        curvature = 2.0 * left / dist2
+        # geometry, plus the extra wheel angle an understeering car needs at lateral accel v^2 k
+        delta = math.atan(car.wheelbase_m * curvature)
+        delta += self._understeer_rad_per_mps2 * speed * speed * curvature
         _, lateral = track.frame(state.index, state.x_m, state.y_m)
         # the offset term fades with speed: at speed a small wheel angle already turns hard
         fade = min(1.0, (p.offset_fade_mps / max(speed, 1e-3)) ** 2)
         delta -= p.offset_gain_rad_per_m * fade * (lateral - self._off[state.index])
         steer = max(-1.0, min(1.0, delta / self._lock_rad))
         # speed controller reading the profile a little ahead
-        k = (state.index + int(round((p.speed_lead_s * speed) / track.ds_m))) % n
+        k = (state.index + round((p.speed_lead_s * speed) / track.ds_m)) % n
         pedal = max(-1.0, min(1.0, p.pedal_gain_per_mps * (self._v[k] - speed)))
         return steer, pedal
 

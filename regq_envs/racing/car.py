@@ -46,7 +46,9 @@ class CarSpec:
     steer_lock_deg: float
     """Front-wheel angle at full steering input (before the env's steering range)."""
     tyre_mu: float
-    cornering_stiffness_per_axle_n_per_rad: float
+    cornering_stiffness_front_n_per_rad: float
+    cornering_stiffness_rear_n_per_rad: float
+    """A stiffer rear axle makes the car understeer, and so stable at speed."""
     engine_power_w: float
     max_drive_force_n: float
     max_brake_force_n: float
@@ -196,7 +198,8 @@ class Car:
 
             # lateral: linear in slip angle, capped by the one-substep damping limit
             slip = math.atan2(v_lat, max(abs(v_long), 1.0))
-            f_lat = -s.cornering_stiffness_per_axle_n_per_rad * slip
+            f_lat = -slip * (s.cornering_stiffness_front_n_per_rad if is_front
+                             else s.cornering_stiffness_rear_n_per_rad)
             f_lat_cap = axle_mass * abs(v_lat) / dt_s
             f_lat = max(-f_lat_cap, min(f_lat_cap, f_lat))
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 import os
 from collections import deque
-from typing import Any
+from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
@@ -82,7 +82,7 @@ class RegQRacing(gym.Env[NDArray[Any], NDArray[np.float32]]):
     ## Arguments
     | name | type | default | meaning |
     |---|---|---|---|
-    | track | str, path or Track | ``"default"`` | shipped name, track file, ``"procedural:SEED"`` or a ``Track`` |
+    | track | str, path, Track | ``"default"`` | shipped name, file, ``"procedural:SEED"``, Track |
     | car | str or path | ``"lynx220"`` | shipped car name or car file |
     | control | str | ``"steer"`` | ``"steer"`` or ``"steer_pedals"`` |
     | steer_range | float | 0.25 | fraction of full lock that action +-1 means, in (0, 1] |
@@ -111,7 +111,7 @@ class RegQRacing(gym.Env[NDArray[Any], NDArray[np.float32]]):
     (True, 0, False)
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 20}
 
     def __init__(
         self,
@@ -157,7 +157,7 @@ class RegQRacing(gym.Env[NDArray[Any], NDArray[np.float32]]):
         self.render_mode = render_mode
         self.physics_substeps = physics_substeps
         self._dt_sub = CONTROL_DT_S / physics_substeps
-        self._stuck_len = max(1, int(round(stuck_window_s / CONTROL_DT_S)))
+        self._stuck_len = max(1, round(stuck_window_s / CONTROL_DT_S))
         self._stuck_speed = float(stuck_speed_mps)
 
         d = 1 if control == "steer" else 2
@@ -179,7 +179,7 @@ class RegQRacing(gym.Env[NDArray[Any], NDArray[np.float32]]):
             self._view = ViewRenderer(TrackImage(self.track, size[1] / view_m), size, view_m,
                                       0.7, self.car_spec)
         self._human_view: ViewRenderer | None = None
-        self._state_lookahead = [int(round(m / self.track.ds_m)) for m in STATE_LOOKAHEAD_M]
+        self._state_lookahead = [round(m / self.track.ds_m) for m in STATE_LOOKAHEAD_M]
         self._curv = self.track.curvature.tolist()
         self._halfw = (self.track.width / 2).tolist()
         self._escape = (self.track.width / 2 + self.track.wall_margin_m + 3.0).tolist()
@@ -263,8 +263,9 @@ class RegQRacing(gym.Env[NDArray[Any], NDArray[np.float32]]):
             x, y = body.position
             h = body.angle
             c, s = math.cos(h), math.sin(h)
-            _, lat_f = track.frame(self._index, x + spec.front_axle_m * c, y + spec.front_axle_m * s)
-            _, lat_r = track.frame(self._index, x - spec.rear_axle_m * c, y - spec.rear_axle_m * s)
+            front, rear = spec.front_axle_m, spec.rear_axle_m
+            _, lat_f = track.frame(self._index, x + front * c, y + front * s)
+            _, lat_r = track.frame(self._index, x - rear * c, y - rear * s)
             car.apply_controls(steer_lock_fraction, throttle, brake, abs(lat_f) > hw,
                                abs(lat_r) > hw, self._dt_sub)
             self.space.step(self._dt_sub)
@@ -351,10 +352,7 @@ class RegQRacing(gym.Env[NDArray[Any], NDArray[np.float32]]):
     def _recover(self) -> None:
         body = self.car.body
         x, y = body.position
-        if math.isfinite(x) and math.isfinite(y):
-            i = self.track.nearest_index(x, y)
-        else:
-            i = self._index
+        i = self.track.nearest_index(x, y) if math.isfinite(x) and math.isfinite(y) else self._index
         cx, cy = self.track.xy[i]
         self.car.place(float(cx), float(cy), self.track.heading_rad(i))
         self._index = i

@@ -15,7 +15,9 @@ from regq_envs.racing.track import Track
 
 SHIPPED = {
     # name: (seed, length_m, n_corners, roughness, description)
-    "default": (11, 4500.0, 22, 0.5, "the default track: 4.5 km, 22 bends; the bot laps in about 143 s"),
+    "default": (11, 4900.0, 22, 0.5,
+                "the default track: 4.9 km, 22 bends; the bot laps in about 144 s from a standing "
+                "start"),
     "technical": (20, 3500.0, 26, 0.55, "3.5 km of tight bends (26 control corners)"),
     "flowing": (3, 5000.0, 14, 0.35, "5 km of long, fast bends (14 control corners)"),
 }

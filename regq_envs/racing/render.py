@@ -39,8 +39,8 @@ class TrackImage:
     def __init__(self, track: Track, ppm: float) -> None:
         self.ppm = ppm
         self.x_min, self.y_min, x_max, self.y_max = track.bounds()
-        w = int(math.ceil((x_max - self.x_min) * ppm))
-        h = int(math.ceil((self.y_max - self.y_min) * ppm))
+        w = math.ceil((x_max - self.x_min) * ppm)
+        h = math.ceil((self.y_max - self.y_min) * ppm)
         if w * h > 80_000_000:
             raise ValueError(f"track image would be {w}x{h} px; lower the resolution")
         # fixed grass texture: motion cues off the road (not a random draw of the episode)
@@ -57,11 +57,11 @@ class TrackImage:
 
     def _poly(self, img: Image, pts: NDArray[np.float64], rgb: tuple[int, int, int],
               width_m: float, closed: bool = True) -> None:
-        thick = max(1, int(round(width_m * self.ppm)))
+        thick = max(1, round(width_m * self.ppm))
         good = np.isfinite(pts).all(axis=1)
         # split at NaN gaps (walls leave gaps where another part of the road passes)
         runs, start = [], None
-        for i, g in enumerate(good.tolist() + [False]):
+        for i, g in enumerate([*good.tolist(), False]):
             if g and start is None:
                 start = i
             elif not g and start is not None:
@@ -83,22 +83,22 @@ class TrackImage:
                  for i in range(n)]
         cv2.fillPoly(img, [self.to_px(q) for q in quads], ROAD_RGB, cv2.LINE_AA, 4)
         # transverse stripes every 20 m: the speed cue on the road
-        every = max(1, int(round(20.0 / track.ds_m)))
+        every = max(1, round(20.0 / track.ds_m))
         for i in range(0, n, every):
             seg = np.stack([left[i], right[i]])
             cv2.polylines(img, [self.to_px(seg)], False, STRIPE_RGB,
-                          max(1, int(round(2.0 * self.ppm))), cv2.LINE_AA, 4)
+                          max(1, round(2.0 * self.ppm)), cv2.LINE_AA, 4)
         # kerbs: red/white blocks of 4 m along both edges
-        block = max(1, int(round(4.0 / track.ds_m)))
+        block = max(1, round(4.0 / track.ds_m))
         for edge in (left, right):
             for i in range(0, n, block):
                 seg = edge[[i, (i + block) % n]]
                 rgb = KERB_RGB if (i // block) % 2 == 0 else EDGE_RGB
                 cv2.polylines(img, [self.to_px(seg)], False, rgb,
-                              max(1, int(round(0.6 * self.ppm))), cv2.LINE_AA, 4)
+                              max(1, round(0.6 * self.ppm)), cv2.LINE_AA, 4)
         # start/finish line
         cv2.polylines(img, [self.to_px(np.stack([left[0], right[0]]))], False, EDGE_RGB,
-                      max(1, int(round(1.0 * self.ppm))), cv2.LINE_AA, 4)
+                      max(1, round(1.0 * self.ppm)), cv2.LINE_AA, 4)
         for wall in track.wall_polylines():
             self._poly(img, wall, WALL_RGB, 1.0)
 
@@ -131,8 +131,9 @@ class ViewRenderer:
         mask = np.zeros((self.height, self.width), dtype=np.uint8)
         half_w = car.width_m / 2 * self.ppm_view
         front = car.length_m / 2 * self.ppm_view
-        corners = np.array([[self.u0 - half_w, self.v0 - front], [self.u0 + half_w, self.v0 - front],
-                            [self.u0 + half_w, self.v0 + front], [self.u0 - half_w, self.v0 + front]])
+        u0, v0 = self.u0, self.v0
+        corners = np.array([[u0 - half_w, v0 - front], [u0 + half_w, v0 - front],
+                            [u0 + half_w, v0 + front], [u0 - half_w, v0 + front]])
         pts = np.round(corners * 16).astype(np.int32)
         cv2.fillPoly(canvas, [pts], CAR_RGB, cv2.LINE_8, 4)
         cv2.fillPoly(mask, [pts], 1, cv2.LINE_8, 4)

@@ -57,7 +57,7 @@ def _catmull_rom_closed(points: FloatArray, values: FloatArray) -> tuple[FloatAr
         t2 = t1 + max(np.linalg.norm(p2 - p1), 1e-6) ** 0.5
         t3 = t2 + max(np.linalg.norm(p3 - p2), 1e-6) ** 0.5
         seg_len = float(np.linalg.norm(p2 - p1))
-        m = max(4, int(math.ceil(seg_len / 0.5)))
+        m = max(4, math.ceil(seg_len / 0.5))
         t = np.linspace(t1, t2, m, endpoint=False)[:, None]
         a1 = (t1 - t) / (t1 - t0) * p0 + (t - t0) / (t1 - t0) * p1
         a2 = (t2 - t) / (t2 - t1) * p1 + (t - t1) / (t2 - t1) * p2
@@ -79,7 +79,7 @@ def _resample_closed(
     seg = np.linalg.norm(np.diff(closed, axis=0), axis=1)
     s = np.concatenate([[0.0], np.cumsum(seg)])
     total = s[-1]
-    n = max(8, int(round(total / ds_m)))
+    n = max(8, round(total / ds_m))
     s_new = np.linspace(0.0, total, n, endpoint=False)
     x = np.interp(s_new, s, closed[:, 0])
     y = np.interp(s_new, s, closed[:, 1])
@@ -275,7 +275,7 @@ class Track:
     # -- validation --------------------------------------------------------------------------
     def min_radius_m(self) -> float:
         """Tightest radius of curvature of the centre-line (smoothed over ~10 m), metres."""
-        k = max(1, int(round(5.0 / self.ds_m)))
+        k = max(1, round(5.0 / self.ds_m))
         kernel = np.ones(2 * k + 1) / (2 * k + 1)
         smooth = np.convolve(np.concatenate([self.curvature[-k:], self.curvature,
                                              self.curvature[:k]]), kernel, mode="valid")
@@ -298,7 +298,7 @@ class Track:
 
     def _self_overlap(self) -> tuple[bool, int, int]:
         """Find two far-apart (along the track) samples closer than their mean road width."""
-        step = max(1, int(round(4.0 / self.ds_m)))
+        step = max(1, round(4.0 / self.ds_m))
         idx = np.arange(0, len(self.xy), step)
         p = self.xy[idx]
         d = np.linalg.norm(p[:, None, :] - p[None, :, :], axis=2)
