@@ -1,0 +1,981 @@
+"""Regularised DDPG for low-dimensional tasks (paper Sec. III-D), top to bottom.
+
+DDPG as in OpenAI Baselines (``baselines/ddpg``, the implementation the paper used), plus the
+paper's regulariser on the actor::
+
+    actor loss = -mean( Q(x, pi(x)) - alpha * max(0, Q(x, ref(x))) * ||pi(x) - ref(x)||^2 )
+
+where ``ref(x)`` is the reference actor's action, read from ``info["reference_action"]`` of a
+``regq_envs.LabelWrapper`` task and stored in the replay buffer with each state. ``alpha = 0`` is
+plain DDPG.
+
+Baselines defaults kept here (``baselines/ddpg/ddpg.py::learn`` with ``network='mlp'``, the
+``python -m baselines.run --alg=ddpg`` path): actor and critic MLPs 64-64, the critic taking
+``[obs, action]`` at its input, final layers initialised in +-3e-3, tanh on the actor output;
+gamma 0.99, tau 0.01, batch 64, Adam with actor lr 1e-4 and critic lr 1e-3, critic L2 weight
+decay 1e-2 on the hidden kernels; observations normalised by a running mean/std and clipped to
++-5; cycles of 100 environment steps then 50 gradient steps (0.5 updates per env step); replay
+of 1e6 transitions; exploration by *adaptive parameter noise* (``noise_type=
+'adaptive-param_0.2'``: the behaviour actor's weights are perturbed with Gaussian noise at every
+episode start, and the noise scale is adapted every 50 updates so perturbed and clean actions
+differ by 0.2 RMS). ``normal_0.1`` / ``ou_0.2`` action noise and LayerNorm (older Baselines'
+``models.py``, with the action entering the critic after its first layer:
+``--layer-norm --critic-action-layer 1``) are options.
+
+Where this file departs from Baselines: hidden activations are ReLU (``regq_agent.networks``;
+Baselines' mlp uses tanh); ``terminated`` (not the time-limit ``truncated``) stops
+bootstrapping; the observation statistics are updated once per cycle rather than per step;
+evaluation runs ``--eval-episodes`` full episodes every ``--eval-every`` steps instead of 100
+steps per cycle. As in Baselines (one ``sess.run`` computes both gradients), actor and critic
+gradients come from the same pre-update critic and one optimiser step applies both.
+
+alpha schedules (``--alpha``): ``0``; a fixed float (default 0.1); ``decay`` =
+``alpha0 * rate ** (t / period)`` with ``t`` the env step, defaults 1, 0.01, 20000. This reads the
+paper's "initial value of alpha is 1, decayed with the coefficient 0.01 every 20,000 timesteps"
+as TensorFlow's ``exponential_decay(1, t, 20000, 0.01)`` (continuous, ``--alpha-staircase`` for
+the step-wise variant). Distances are in the actor's normalised ``[-1, 1]`` action units.
+
+Usage::
+
+    python -m regq_agent.ddpg --env HalfCheetah-v5 --alpha 0.1 --steps 100000 --out runs/hc
+    python -m regq_agent.ddpg --env HalfCheetah-v5 --out runs/hc --resume   # after a kill
+    python -m regq_agent.ddpg export runs/hc --out my_actor                # -> my_actor.npz
+    python -m regq_agent.ddpg fig6 --steps 60000 --seeds 0 1 2             # paper Fig. 6
+
+A run folder holds ``config.json``, ``eval.csv`` (``step, eval_return_mean, eval_return_std``,
+...), ``checkpoint.pt`` (written atomically at every evaluation; ``--resume`` continues from it)
+and ``eval.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import copy
+import csv
+import dataclasses
+import inspect
+import itertools
+import json
+import math
+import os
+import shlex
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+from regq_agent.buffer import TransitionBuffer
+from regq_agent.checkpoint import load_checkpoint, save_checkpoint
+from regq_agent.losses import (
+    critic_td_loss,
+    ddpg_regularised_actor_loss,
+    exponential_decay,
+    td_target,
+)
+from regq_agent.networks import MLPActor, MLPCritic
+
+__all__ = [
+    "FIG6_ENVS",
+    "FIG6_VARIANTS",
+    "DDPGConfig",
+    "alpha_at",
+    "export_reference",
+    "fig6_main",
+    "main",
+    "train",
+]
+
+CHECKPOINT = "checkpoint.pt"
+EVAL_CSV = "eval.csv"
+EVAL_FIELDS = ["step", "eval_return_mean", "eval_return_std", "alpha", "episodes",
+               "train_episode_return", "losses/critic", "losses/actor_q", "losses/reg",
+               "param_noise_stddev", "wall_s"]
+
+
+# ============================================================================================
+# Configuration
+# ============================================================================================
+
+
+@dataclass
+class DDPGConfig:
+    """Regularised DDPG settings; defaults are OpenAI Baselines' DDPG defaults (see module doc)."""
+
+    env: str = "HalfCheetah-v5"
+    """Gymnasium id (Box actions; Dict observations are flattened), e.g. HalfCheetah-v5"""
+    reference: str = ""
+    """reference actor (name or .npz path); '' = the shipped one for --env, 'none' = no labels"""
+    alpha: str = "0.1"
+    """regulariser weight: '0' (plain DDPG), a float, or 'decay' (alpha0 * rate**(t/period))"""
+    alpha0: float = 1.0
+    """initial alpha of the 'decay' schedule"""
+    alpha_decay_rate: float = 0.01
+    """'decay' schedule: alpha is multiplied by this every --alpha-decay-period env steps"""
+    alpha_decay_period: int = 20000
+    """'decay' schedule: env steps per multiplication by --alpha-decay-rate"""
+    alpha_staircase: bool = False
+    """'decay' schedule: integer exponent floor(t/period) (TensorFlow staircase=True)"""
+    steps: int = 100_000
+    """total environment steps"""
+    seed: int = 0
+    """seed of networks, noise, replay sampling and the training env"""
+    out: str = "runs/ddpg"
+    """run folder: config.json, eval.csv, checkpoint.pt, eval.png"""
+    resume: bool = False
+    """continue from OUT/checkpoint.pt if it exists"""
+    eval_every: int = 5000
+    """env steps between evaluations (also at step 0 and at the end); a checkpoint follows each"""
+    eval_episodes: int = 10
+    """deterministic (noise-free) episodes per evaluation"""
+    gamma: float = 0.99
+    """discount factor"""
+    tau: float = 0.01
+    """soft target update coefficient"""
+    batch_size: int = 64
+    """minibatch size"""
+    actor_lr: float = 1e-4
+    """actor Adam learning rate"""
+    critic_lr: float = 1e-3
+    """critic Adam learning rate"""
+    critic_l2_reg: float = 1e-2
+    """L2 weight decay on the critic's hidden-layer weights (Baselines critic_l2_reg)"""
+    hidden: tuple[int, ...] = (64, 64)
+    """hidden widths of actor and critic"""
+    layer_norm: bool = False
+    """LayerNorm after each hidden layer (Baselines' mlp default: off)"""
+    critic_action_layer: int = 0
+    """hidden layer whose input gets the action (0: concatenated with obs, as Baselines' mlp)"""
+    noise: str = "adaptive-param_0.2"
+    """exploration: adaptive-param_S, normal_S, ou_S (S = stddev) or none"""
+    param_noise_adaption_interval: int = 50
+    """updates between parameter-noise scale adaptations"""
+    rollout_steps: int = 100
+    """env steps per cycle (Baselines nb_rollout_steps)"""
+    train_steps: int = 50
+    """gradient steps per cycle (Baselines nb_train_steps)"""
+    buffer_size: int = 1_000_000
+    """replay capacity in transitions"""
+    normalize_observations: bool = True
+    """normalise observations by running mean/std and clip them"""
+    obs_clip: float = 5.0
+    """clip normalised observations to +-this"""
+    threads: int = 1
+    """torch intra-op threads (small nets run fastest on one)"""
+    progress: bool = True
+    """show a tqdm progress bar"""
+    tensorboard: bool = False
+    """also write TensorBoard scalars to OUT/tb"""
+    stop_after: int = 0
+    """testing aid: stop after this many env steps without saving, as if killed (0 = off)"""
+
+
+def _field_help(cls: type) -> dict[str, str]:
+    """The one-line docstring under each dataclass field (CleanRL/tyro style), for ``--help``."""
+    tree = ast.parse(inspect.getsource(cls))
+    body = tree.body[0].body  # type: ignore[attr-defined]
+    helps: dict[str, str] = {}
+    for node, nxt in itertools.pairwise(body):
+        if (isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name)
+                and isinstance(nxt, ast.Expr) and isinstance(nxt.value, ast.Constant)):
+            helps[node.target.id] = str(nxt.value.value).strip()
+    return helps
+
+
+def config_parser(prog: str = "python -m regq_agent.ddpg") -> argparse.ArgumentParser:
+    """An argparse parser generated from :class:`DDPGConfig` (flags ``--field-name``)."""
+    parser = argparse.ArgumentParser(
+        prog=prog, description="Regularised DDPG (paper Sec. III-D). Subcommands: 'export "
+        "RUN_DIR --out FILE' (trained actor -> reference .npz), 'fig6 ...' (the Fig. 6 sweep).",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    helps = _field_help(DDPGConfig)
+    for f in dataclasses.fields(DDPGConfig):
+        flag = "--" + f.name.replace("_", "-")
+        default = f.default
+        if isinstance(default, bool):
+            parser.add_argument(flag, action=argparse.BooleanOptionalAction, default=default,
+                                help=helps[f.name])
+        elif isinstance(default, tuple):
+            parser.add_argument(flag, type=int, nargs="+", default=default, help=helps[f.name])
+        else:
+            parser.add_argument(flag, type=type(default), default=default, help=helps[f.name])
+    return parser
+
+
+def parse_config(argv: Sequence[str] | None = None) -> DDPGConfig:
+    """Command line -> validated :class:`DDPGConfig`."""
+    ns = config_parser().parse_args(argv)
+    values = vars(ns)
+    values["hidden"] = tuple(values["hidden"])
+    cfg = DDPGConfig(**values)
+    validate_config(cfg)
+    return cfg
+
+
+def validate_config(cfg: DDPGConfig) -> None:
+    """Raise ``ValueError`` naming the first bad setting."""
+    alpha_at(cfg, 0)  # parses --alpha
+    positive = ["steps", "eval_every", "eval_episodes", "batch_size", "rollout_steps",
+                "buffer_size", "threads", "alpha_decay_period", "param_noise_adaption_interval"]
+    for name in positive:
+        if getattr(cfg, name) < 1:
+            raise ValueError(f"{name} must be >= 1, got {getattr(cfg, name)}")
+    if cfg.train_steps < 0 or cfg.stop_after < 0:
+        raise ValueError("train_steps and stop_after must be >= 0")
+    if not 0.0 <= cfg.gamma <= 1.0 or not 0.0 < cfg.tau <= 1.0:
+        raise ValueError(f"need gamma in [0, 1] and tau in (0, 1], got {cfg.gamma}, {cfg.tau}")
+    if cfg.noise != "none" and cfg.noise.split("_")[0] not in ("adaptive-param", "normal", "ou"):
+        raise ValueError(f"noise must be adaptive-param_S, normal_S, ou_S or none, got {cfg.noise}")
+
+
+def alpha_at(cfg: DDPGConfig, step: int) -> float:
+    """The regulariser weight at env step ``step`` under ``cfg.alpha``'s schedule."""
+    if cfg.alpha == "decay":
+        return exponential_decay(cfg.alpha0, step, cfg.alpha_decay_rate,
+                                 cfg.alpha_decay_period, cfg.alpha_staircase)
+    try:
+        alpha = float(cfg.alpha)
+    except ValueError:
+        raise ValueError(f"alpha must be a number >= 0 or 'decay', got {cfg.alpha!r}") from None
+    if not (math.isfinite(alpha) and alpha >= 0):
+        raise ValueError(f"alpha must be a finite number >= 0 or 'decay', got {cfg.alpha!r}")
+    return alpha
+
+
+# ============================================================================================
+# Environment glue (labels come from regq_envs; nothing else env-specific lives here)
+# ============================================================================================
+
+
+def _base_id(env_id: str) -> str:
+    from regq_envs.labels import LABELLED_TASKS
+
+    return LABELLED_TASKS[env_id][0] if env_id in LABELLED_TASKS else env_id
+
+
+def _reference_name(cfg: DDPGConfig) -> str | None:
+    """Which reference labels the training env (``None``: unlabelled, plain DDPG only)."""
+    from regq_envs.references import shipped_references
+
+    if cfg.reference.lower() == "none":
+        return None
+    if cfg.reference:
+        return cfg.reference
+    base = _base_id(cfg.env)
+    return base if base in shipped_references() else None
+
+
+def make_env(env_id: str, reference: str | None) -> gym.Env[Any, Any]:
+    """The task, labelled with ``reference`` if given, Dict observations flattened."""
+    import regq_envs  # noqa: F401  (registers the RegQ ids)
+    from regq_envs.labels import LabelWrapper
+
+    base = _base_id(env_id)
+    if base.startswith("Fetch"):
+        import gymnasium_robotics
+
+        gym.register_envs(gymnasium_robotics)
+    env = gym.make(base)
+    if reference is not None:
+        env = LabelWrapper(env, reference)
+    if isinstance(env.observation_space, gym.spaces.Dict):
+        env = gym.wrappers.FlattenObservation(env)
+    return env
+
+
+def reference_mean_return(reference: str | None) -> float | None:
+    """The reference actor's measured mean return from its metadata, if recorded."""
+    if reference is None:
+        return None
+    from regq_envs.references import reference_metadata
+
+    try:
+        value = reference_metadata(reference).get("evaluation", {}).get("mean_return")
+    except (FileNotFoundError, ValueError):
+        return None
+    return float(value) if value is not None else None
+
+
+# ============================================================================================
+# Observation statistics, the numpy actor snapshot, run-folder files
+# ============================================================================================
+
+
+class RunningMeanStd:
+    """Running mean/variance of observations (Chan et al. parallel update), float64.
+
+    ``std`` is floored at 0.1, as Baselines' ``RunningMeanStd(epsilon=1e-2)`` floors the variance.
+    """
+
+    def __init__(self, dim: int) -> None:
+        self.mean = np.zeros(dim)
+        self.var = np.ones(dim)
+        self.count = 1e-4
+
+    def update(self, batch: np.ndarray) -> None:
+        """Merge a batch of observations ``(N, dim)``."""
+        n = batch.shape[0]
+        if n == 0:
+            return
+        b_mean, b_var = batch.mean(axis=0), batch.var(axis=0)
+        delta = b_mean - self.mean
+        total = self.count + n
+        self.mean = self.mean + delta * n / total
+        self.var = (self.var * self.count + b_var * n + delta**2 * self.count * n / total) / total
+        self.count = total
+
+    @property
+    def std(self) -> np.ndarray:
+        """Standard deviation used to normalise, ``>= 0.1``."""
+        return np.sqrt(np.maximum(self.var, 1e-2))
+
+    def state_dict(self) -> dict[str, Any]:
+        """As tensors (checkpoints load with ``weights_only=True``)."""
+        return {"mean": torch.from_numpy(self.mean.copy()),
+                "var": torch.from_numpy(self.var.copy()), "count": float(self.count)}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore from :meth:`state_dict`."""
+        self.mean, self.var = state["mean"].numpy().copy(), state["var"].numpy().copy()
+        self.count = float(state["count"])
+
+
+def actor_snapshot(actor: MLPActor, rms: RunningMeanStd | None, obs_clip: float,
+                   low: np.ndarray, high: np.ndarray) -> Any:
+    """The actor (with its observation normaliser) as a numpy ``regq_envs`` reference actor.
+
+    Acting one observation at a time is ~3x cheaper in numpy than through torch modules, so the
+    rollout and the evaluations run on snapshots; the same object is what
+    :func:`export_reference` saves.
+    """
+    from regq_envs.references import MLPReference
+
+    linears = [m for m in actor.net if isinstance(m, nn.Linear)]
+    norms = [m for m in actor.net if isinstance(m, nn.LayerNorm)]
+    if rms is None:
+        mean, std, obs_clip = np.zeros(actor.obs_dim), np.ones(actor.obs_dim), 1e30
+    else:
+        mean, std = rms.mean, rms.std
+    return MLPReference(
+        weights=[m.weight.detach().numpy().T for m in linears],
+        biases=[m.bias.detach().numpy() for m in linears],
+        ln_scales=[m.weight.detach().numpy() for m in norms],
+        ln_offsets=[m.bias.detach().numpy() for m in norms],
+        layer_norm_eps=norms[0].eps if norms else 1e-5,
+        activation="relu", obs_mean=mean, obs_std=std, obs_clip=obs_clip,
+        action_low=low, action_high=high)
+
+
+def evaluate_policy(env: gym.Env[Any, Any], policy: Any, episodes: int, seed: int) -> np.ndarray:
+    """Returns of ``episodes`` episodes of ``policy(obs) -> env action``; seeds ``seed + k``."""
+    returns = np.zeros(episodes)
+    for k in range(episodes):
+        obs, _ = env.reset(seed=seed + k)
+        done = False
+        while not done:
+            obs, reward, terminated, truncated, _ = env.step(policy(obs))
+            returns[k] += float(reward)
+            done = terminated or truncated
+    return returns
+
+
+def _write_eval_csv(path: Path, rows: list[dict[str, Any]]) -> None:
+    """Rewrite the whole CSV atomically from the rows held in the checkpoint."""
+    import io
+
+    text = io.StringIO()
+    writer = csv.DictWriter(text, fieldnames=EVAL_FIELDS, lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    with open(tmp, "w") as f:
+        f.write(text.getvalue())
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def _plot_eval(path: Path, rows: list[dict[str, Any]], title: str, ref_mean: float | None) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    steps = np.array([r["step"] for r in rows], dtype=float)
+    mean = np.array([r["eval_return_mean"] for r in rows], dtype=float)
+    std = np.array([r["eval_return_std"] for r in rows], dtype=float)
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    ax.plot(steps, mean, label="DDPG actor (eval mean)")
+    ax.fill_between(steps, mean - std, mean + std, alpha=0.25)
+    if ref_mean is not None:
+        ax.axhline(ref_mean, color="black", lw=2, label="reference actor")
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel("episode return")
+    ax.set_title(title)
+    ax.legend(loc="best")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+# ============================================================================================
+# Training
+# ============================================================================================
+
+
+def _param_noise_(actor: nn.Module, source: nn.Module, stddev: float,
+                  generator: torch.Generator) -> None:
+    """``actor <- source + N(0, stddev^2)`` on every parameter except LayerNorm's (Baselines)."""
+    with torch.no_grad():
+        for (name, p), q in zip(actor.named_parameters(), source.parameters(), strict=True):
+            p.copy_(q)
+            owner = actor.get_submodule(name.rsplit(".", 1)[0]) if "." in name else actor
+            if not isinstance(owner, nn.LayerNorm):
+                p.add_(torch.randn(p.shape, generator=generator), alpha=stddev)
+
+
+def train(cfg: DDPGConfig, command: str | None = None) -> dict[str, Any]:
+    """Run (or resume) one regularised-DDPG training; see the module docstring.
+
+    Args:
+        cfg: the settings (validated here).
+        command: the command line to record in ``config.json`` (default: ``sys.argv``).
+
+    Returns:
+        ``{"out": run folder, "step": env steps done, "finished": bool, "eval": rows,
+        "sps": env steps per second of this session, evaluations excluded}``.
+    """
+    validate_config(cfg)
+    torch.set_num_threads(cfg.threads)
+    out = Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    ckpt_path = out / CHECKPOINT
+    reference = _reference_name(cfg)
+    if reference is None and (cfg.alpha == "decay" or alpha_at(cfg, 0) > 0):
+        raise ValueError(f"alpha={cfg.alpha} needs a reference actor, and none is shipped for "
+                         f"{cfg.env}; pass --reference NAME_OR_PATH or --alpha 0")
+
+    # ---- environments and per-dimension action scaling from the space's own bounds ----
+    env = make_env(cfg.env, reference)
+    eval_env = make_env(cfg.env, None)
+    if not isinstance(env.action_space, gym.spaces.Box):
+        raise ValueError(f"DDPG needs a Box action space, got {env.action_space}")
+    low = env.action_space.low.astype(np.float64)
+    high = env.action_space.high.astype(np.float64)
+    if not (np.all(np.isfinite(low)) and np.all(np.isfinite(high))):
+        raise ValueError(f"DDPG needs finite action bounds, got {env.action_space}")
+    mid, half = (high + low) / 2, (high - low) / 2
+    obs_dim = int(np.prod(env.observation_space.shape))
+    act_dim = int(np.prod(env.action_space.shape))
+
+    # ---- networks; one Adam steps actor and critic together (see "update" below) ----
+    torch.manual_seed(cfg.seed)
+    actor = MLPActor(obs_dim, act_dim, cfg.hidden, cfg.layer_norm)
+    critic = MLPCritic(obs_dim, act_dim, cfg.hidden, cfg.layer_norm, cfg.critic_action_layer)
+    actor_target, critic_target = copy.deepcopy(actor), copy.deepcopy(critic)
+    behaviour = copy.deepcopy(actor)  # the perturbed actor that explores (parameter noise)
+    adapt_actor = copy.deepcopy(actor)  # scratch copy for the noise-scale adaptation
+    for net in (actor_target, critic_target, behaviour, adapt_actor):
+        net.requires_grad_(False)
+    hidden_kernels = [layer.weight for layer in critic.layers]
+    critic_rest = [p for p in critic.parameters() if all(p is not k for k in hidden_kernels)]
+    optimizer = torch.optim.Adam([
+        {"params": list(actor.parameters()), "lr": cfg.actor_lr},
+        # Adam weight decay adds l2 * W to the gradient, i.e. a 0.5 * l2 * ||W||^2 loss term:
+        # exactly Baselines' tf l2_regularizer(critic_l2_reg) on the hidden kernels.
+        {"params": hidden_kernels, "lr": cfg.critic_lr, "weight_decay": cfg.critic_l2_reg},
+        {"params": critic_rest, "lr": cfg.critic_lr},
+    ], fused=True)
+    critic_params = list(critic.parameters())
+    target_params = [*actor_target.parameters(), *critic_target.parameters()]
+    online_params = [*actor.parameters(), *critic.parameters()]
+
+    # ---- exploration noise, RNGs, replay, observation normaliser ----
+    noise_kind, _, noise_scale = cfg.noise.partition("_")
+    sigma = float(noise_scale) if noise_kind != "none" else 0.0
+    param_noise_stddev = sigma  # adapted during training (adaptive-param only)
+    ou_state = np.zeros(act_dim)
+    gen = torch.Generator().manual_seed(cfg.seed)  # replay sampling, parameter noise
+    rng = np.random.default_rng(cfg.seed)  # action noise
+    replay = TransitionBuffer(cfg.buffer_size, obs_dim, act_dim)
+    rms = RunningMeanStd(obs_dim)
+    clip = cfg.obs_clip if cfg.normalize_observations else float("inf")
+    obs_mean_t, obs_std_t = torch.zeros(obs_dim), torch.ones(obs_dim)
+
+    def normalise(x: Tensor) -> Tensor:
+        return ((x - obs_mean_t) / obs_std_t).clamp_(-clip, clip)
+
+    def snapshot(net: MLPActor) -> Any:
+        return actor_snapshot(net, rms if cfg.normalize_observations else None, cfg.obs_clip,
+                              low, high)
+
+    # ---- resume ----
+    step, updates_done, n_episodes, wall_before = 0, 0, 0, 0.0
+    eval_rows: list[dict[str, Any]] = []
+    train_returns: list[float] = []
+    if cfg.resume and ckpt_path.is_file():
+        ck = load_checkpoint(ckpt_path)
+        for net, key in ((actor, "actor"), (critic, "critic"), (actor_target, "actor_target"),
+                         (critic_target, "critic_target")):
+            net.load_state_dict(ck[key])
+        optimizer.load_state_dict(ck["optimizer"])
+        replay.load_state_dict(ck["replay"])
+        rms.load_state_dict(ck["rms"])
+        gen.set_state(ck["rng"]["torch_gen"])
+        torch.set_rng_state(ck["rng"]["torch_global"])
+        rng.bit_generator.state = ck["rng"]["numpy"]
+        param_noise_stddev = float(ck["param_noise_stddev"])
+        ou_state = ck["ou_state"].numpy().copy()
+        step, updates_done, n_episodes = ck["step"], ck["updates_done"], ck["n_episodes"]
+        eval_rows, train_returns, wall_before = ck["eval_rows"], ck["train_returns"], ck["wall_s"]
+    if cfg.normalize_observations:
+        obs_mean_t = torch.as_tensor(rms.mean, dtype=torch.float32)
+        obs_std_t = torch.as_tensor(rms.std, dtype=torch.float32)
+    config_json = {**dataclasses.asdict(cfg), "reference_resolved": reference,
+                   "command": command or shlex.join([sys.executable, *sys.argv]),
+                   "obs_dim": obs_dim, "act_dim": act_dim, "torch": torch.__version__,
+                   "gymnasium": gym.__version__}
+    (out / "config.json").write_text(json.dumps(config_json, indent=2) + "\n")
+    writer = None
+    if cfg.tensorboard:
+        from torch.utils.tensorboard import SummaryWriter
+
+        writer = SummaryWriter(str(out / "tb"))
+
+    t_start = time.perf_counter()
+    eval_seconds = 0.0
+
+    def save_checkpoint_now() -> None:
+        save_checkpoint({
+            "step": step, "updates_done": updates_done, "n_episodes": n_episodes,
+            "actor": actor.state_dict(), "critic": critic.state_dict(),
+            "actor_target": actor_target.state_dict(), "critic_target": critic_target.state_dict(),
+            "optimizer": optimizer.state_dict(), "replay": replay.state_dict(),
+            "rms": rms.state_dict(),
+            "rng": {"torch_gen": gen.get_state(), "torch_global": torch.get_rng_state(),
+                    "numpy": rng.bit_generator.state},
+            "param_noise_stddev": param_noise_stddev, "ou_state": torch.from_numpy(ou_state),
+            "eval_rows": eval_rows, "train_returns": train_returns,
+            "wall_s": wall_before + time.perf_counter() - t_start,
+            "config": dataclasses.asdict(cfg), "obs_dim": obs_dim, "act_dim": act_dim,
+            "action_low": torch.from_numpy(low), "action_high": torch.from_numpy(high),
+        }, ckpt_path)
+        _write_eval_csv(out / EVAL_CSV, eval_rows)  # after the checkpoint: never ahead of it
+
+    def evaluate_and_checkpoint(logs: dict[str, float]) -> None:
+        nonlocal eval_seconds
+        t0 = time.perf_counter()
+        returns = evaluate_policy(eval_env, snapshot(actor), cfg.eval_episodes,
+                                  seed=10**6 + 1000 * cfg.seed)
+        row = {"step": step, "eval_return_mean": float(returns.mean()),
+               "eval_return_std": float(returns.std()), "alpha": alpha_at(cfg, step),
+               "episodes": n_episodes,
+               "train_episode_return": float(np.mean(train_returns[-10:])) if train_returns
+               else float("nan"),
+               "param_noise_stddev": param_noise_stddev,
+               "wall_s": round(wall_before + time.perf_counter() - t_start, 2), **logs}
+        eval_rows.append({k: row.get(k, float("nan")) for k in EVAL_FIELDS})
+        if writer is not None:
+            writer.add_scalar("eval/return", row["eval_return_mean"], step)
+        save_checkpoint_now()
+        eval_seconds += time.perf_counter() - t0
+
+    # ---- the loop: cycles of rollout_steps env steps, then train_steps updates ----
+    from tqdm import tqdm
+
+    bar = tqdm(total=cfg.steps, initial=step, disable=not cfg.progress, unit="step",
+               desc=f"DDPG {cfg.env} alpha={cfg.alpha} seed={cfg.seed}", dynamic_ncols=True)
+    if not eval_rows:
+        evaluate_and_checkpoint({})
+    # A resumed run starts a fresh episode: MuJoCo state is not checkpointed, all else is.
+    obs, info = env.reset(seed=cfg.seed + step)
+    obs = np.asarray(obs, dtype=np.float32)
+    ref = (info["reference_action"] - mid) / half if reference else np.zeros(act_dim)
+    _param_noise_(behaviour, actor, param_noise_stddev, gen)
+    act_fn = snapshot(behaviour if noise_kind == "adaptive-param" else actor)
+    episode_return = 0.0
+    logs: dict[str, float] = {}
+    steps_at_start, time_at_start = step, time.perf_counter()
+    stop_at = cfg.stop_after if 0 < cfg.stop_after < cfg.steps else None
+    chunk = {"obs": np.zeros((cfg.rollout_steps, obs_dim), np.float32),
+             "action": np.zeros((cfg.rollout_steps, act_dim), np.float32),
+             "ref_action": np.zeros((cfg.rollout_steps, act_dim), np.float32),
+             "reward": np.zeros(cfg.rollout_steps, np.float32),
+             "next_obs": np.zeros((cfg.rollout_steps, obs_dim), np.float32),
+             "done": np.zeros(cfg.rollout_steps, np.float32)}
+    while step < cfg.steps:
+        next_eval = (step // cfg.eval_every + 1) * cfg.eval_every
+        chunk_end = min(step + cfg.rollout_steps, next_eval, cfg.steps)
+        if stop_at is not None:
+            chunk_end = min(chunk_end, stop_at)
+
+        # ---- rollout: act with the perturbed (or noisy) actor, collect transitions ----
+        n = 0
+        while step < chunk_end:
+            u = act_fn.normalised_action(obs)
+            if noise_kind == "normal":
+                u = np.clip(u + sigma * rng.standard_normal(act_dim), -1.0, 1.0)
+            elif noise_kind == "ou":  # Baselines OU: theta 0.15, dt 1e-2, mu 0
+                ou_state += -0.15 * ou_state * 1e-2 + sigma * 0.1 * rng.standard_normal(act_dim)
+                u = np.clip(u + ou_state, -1.0, 1.0)
+            next_obs, reward, terminated, truncated, info = env.step(mid + u * half)
+            chunk["obs"][n] = obs
+            chunk["action"][n] = u
+            chunk["ref_action"][n] = ref
+            chunk["reward"][n] = reward
+            chunk["next_obs"][n] = next_obs
+            chunk["done"][n] = terminated  # a time-limit truncation still bootstraps
+            n += 1
+            step += 1
+            episode_return += float(reward)
+            if terminated or truncated:
+                train_returns.append(episode_return)
+                n_episodes += 1
+                episode_return = 0.0
+                next_obs, info = env.reset()
+                ou_state[:] = 0.0
+                if noise_kind == "adaptive-param":  # a new perturbation per episode
+                    _param_noise_(behaviour, actor, param_noise_stddev, gen)
+                    act_fn = snapshot(behaviour)
+            obs = np.asarray(next_obs, dtype=np.float32)
+            if reference:
+                ref = (info["reference_action"] - mid) / half
+        if n:
+            replay.extend(*(chunk[k][:n] for k in ("obs", "action", "ref_action", "reward",
+                                                   "next_obs", "done")))
+        if cfg.normalize_observations and n:
+            rms.update(chunk["obs"][:n])
+            obs_mean_t = torch.as_tensor(rms.mean, dtype=torch.float32)
+            obs_std_t = torch.as_tensor(rms.std, dtype=torch.float32)
+
+        # ---- train: updates / env steps kept at train_steps / rollout_steps ----
+        alpha = alpha_at(cfg, step)
+        n_updates = step * cfg.train_steps // cfg.rollout_steps - updates_done
+        for k in range(n_updates):
+            batch = replay.sample(cfg.batch_size, gen)
+            b_obs, b_next = normalise(batch.obs), normalise(batch.next_obs)
+
+            # ---- TD target: y = r + gamma * (1 - terminated) * Q'(x', pi'(x')) ----
+            with torch.no_grad():
+                q_next = critic_target(b_next, actor_target(b_next))
+            y = td_target(batch.reward, q_next, cfg.gamma, batch.done)
+
+            # ---- critic loss (eq. 6): mean (Q(x, c) - y)^2 ----
+            critic_loss = critic_td_loss(critic(b_obs, batch.action), y)
+
+            # ---- regularised actor loss (eq. 4, MuJoCo form): Q(x, pi) - alpha w ||pi - ref||^2,
+            # w = max(0, Q(x, ref)). The critic is frozen here so this loss moves only the actor;
+            # like Baselines, both gradients come from the same (pre-update) critic.
+            for p in critic_params:
+                p.requires_grad_(False)
+            pi = actor(b_obs)
+            if alpha > 0:  # Q(x, pi) and Q(x, ref) in one critic call
+                q_both = critic(torch.cat([b_obs, b_obs]), torch.cat([pi, batch.ref_action]))
+                q_pi, q_ref = q_both[:cfg.batch_size], q_both[cfg.batch_size:]
+            else:
+                q_pi = critic(b_obs, pi)
+                q_ref = q_pi.detach()
+            for p in critic_params:
+                p.requires_grad_(True)
+            actor_loss = ddpg_regularised_actor_loss(q_pi, q_ref, pi, batch.ref_action, alpha)
+
+            optimizer.zero_grad(set_to_none=True)
+            (critic_loss + actor_loss).backward()
+            optimizer.step()
+
+            # ---- soft target update: theta' <- (1 - tau) theta' + tau theta ----
+            with torch.no_grad():
+                torch._foreach_lerp_(target_params, online_params, cfg.tau)
+
+            # ---- adaptive parameter noise (Baselines AdaptiveParamNoiseSpec, factor 1.01) ----
+            if noise_kind == "adaptive-param" and \
+                    (updates_done + k) % cfg.param_noise_adaption_interval == 0:
+                _param_noise_(adapt_actor, actor, param_noise_stddev, gen)
+                with torch.no_grad():
+                    distance = (actor(b_obs) - adapt_actor(b_obs)).pow(2).mean().sqrt().item()
+                param_noise_stddev *= 1 / 1.01 if distance > sigma else 1.01
+        if n_updates > 0:
+            updates_done += n_updates
+            q_pi_mean = q_pi.detach().mean()
+            logs = {"losses/critic": critic_loss.item(), "losses/actor_q": -q_pi_mean.item(),
+                    "losses/reg": (actor_loss.detach() + q_pi_mean).item()}
+            # behaviour = current actor (action noise) or the same perturbation (parameter
+            # noise), with the current observation statistics either way
+            act_fn = snapshot(behaviour if noise_kind == "adaptive-param" else actor)
+            if writer is not None:
+                for key, value in logs.items():
+                    writer.add_scalar(key, value, step)
+                writer.add_scalar("charts/alpha", alpha, step)
+                writer.add_scalar("charts/param_noise_stddev", param_noise_stddev, step)
+                if train_returns:
+                    writer.add_scalar("charts/episode_reward", train_returns[-1], step)
+
+        bar.update(step - bar.n)
+        sps = (step - steps_at_start) / max(time.perf_counter() - time_at_start - eval_seconds,
+                                            1e-9)
+        if writer is not None:
+            writer.add_scalar("charts/steps_per_second", sps, step)
+        if stop_at is not None and step >= stop_at:  # testing aid: exit as if killed here
+            bar.close()
+            env.close()
+            eval_env.close()
+            return {"out": out, "step": step, "finished": False, "eval": eval_rows, "sps": sps}
+        if step % cfg.eval_every == 0 or step == cfg.steps:
+            evaluate_and_checkpoint(logs)
+            bar.set_postfix(eval_return=f"{eval_rows[-1]['eval_return_mean']:.1f}",
+                            sps=f"{sps:.0f}")
+    bar.close()
+    env.close()
+    eval_env.close()
+    if writer is not None:
+        writer.close()
+    _plot_eval(out / "eval.png", eval_rows, f"{_base_id(cfg.env)}  alpha={cfg.alpha}  "
+               f"seed={cfg.seed}", reference_mean_return(reference))
+    sps = (step - steps_at_start) / max(time.perf_counter() - time_at_start - eval_seconds, 1e-9)
+    (out / "done.json").write_text(json.dumps(
+        {"step": step, "final_eval_return_mean": eval_rows[-1]["eval_return_mean"],
+         "steps_per_second_this_session": round(sps, 1)}, indent=2) + "\n")
+    return {"out": out, "step": step, "finished": True, "eval": eval_rows, "sps": sps}
+
+
+# ============================================================================================
+# Exporting a trained actor as a reference actor (.npz + .json, read by regq_envs)
+# ============================================================================================
+
+
+def export_reference(run_dir: str | os.PathLike[str], out_path: str | os.PathLike[str],
+                     episodes: int = 10, seed: int = 12345) -> dict[str, Any]:
+    """Turn a run's final actor into a ``regq-mlp-actor`` file and measure its return.
+
+    Args:
+        run_dir: a run folder with ``checkpoint.pt`` and ``config.json``.
+        out_path: file to write (``.npz`` added; the ``.json`` sidecar goes next to it).
+        episodes: evaluation episodes for the recorded mean/std return.
+        seed: first evaluation seed (episodes use ``seed, seed + 1, ...``).
+
+    Returns:
+        The metadata written to the sidecar.
+    """
+    run = Path(run_dir)
+    ck = load_checkpoint(run / CHECKPOINT)
+    cfg_json = json.loads((run / "config.json").read_text())
+    cfg = DDPGConfig(**{f.name: cfg_json[f.name] for f in dataclasses.fields(DDPGConfig)
+                        if f.name in cfg_json})
+    cfg.hidden = tuple(cfg.hidden)
+    actor = MLPActor(ck["obs_dim"], ck["act_dim"], cfg.hidden, cfg.layer_norm)
+    actor.load_state_dict(ck["actor"])
+    rms = RunningMeanStd(ck["obs_dim"])
+    rms.load_state_dict(ck["rms"])
+    ref = actor_snapshot(actor, rms if cfg.normalize_observations else None, cfg.obs_clip,
+                         ck["action_low"].numpy(), ck["action_high"].numpy())
+    env = make_env(cfg.env, None)
+    returns = evaluate_policy(env, ref, episodes, seed)
+    env.close()
+    metadata = {
+        "env_id": _base_id(cfg.env),
+        "kind": "mlp",
+        "description": f"DDPG actor: MLP {'-'.join(map(str, cfg.hidden))}, ReLU"
+                       f"{', LayerNorm' if cfg.layer_norm else ''}, tanh output, observations "
+                       f"normalised by the training run's running mean/std",
+        "trained_by": {"algorithm": f"regq_agent.ddpg (alpha={cfg.alpha})",
+                       "command": cfg_json.get("command"), "steps": int(ck["step"]),
+                       "seed": cfg.seed, "noise": cfg.noise,
+                       "wall_s": round(float(ck["wall_s"]), 1),
+                       "torch": cfg_json.get("torch"), "gymnasium": cfg_json.get("gymnasium")},
+        "evaluation": {"episodes": episodes, "seeds": f"{seed}..{seed + episodes - 1}",
+                       "mean_return": round(float(returns.mean()), 2),
+                       "std_return": round(float(returns.std()), 2),
+                       "returns": [round(float(r), 2) for r in returns]},
+    }
+    ref.save(out_path, metadata)
+    return metadata
+
+
+def export_main(argv: Sequence[str]) -> int:
+    """``python -m regq_agent.ddpg export RUN_DIR --out FILE [--episodes 10]``."""
+    p = argparse.ArgumentParser(prog="python -m regq_agent.ddpg export",
+                                description="Write a run's actor as a reference actor file.")
+    p.add_argument("run_dir", help="run folder with checkpoint.pt")
+    p.add_argument("--out", required=True, help="output file (.npz added), e.g. "
+                   "assets/references/HalfCheetah-v5")
+    p.add_argument("--episodes", type=int, default=10, help="evaluation episodes")
+    p.add_argument("--seed", type=int, default=12345, help="first evaluation seed")
+    a = p.parse_args(argv)
+    meta = export_reference(a.run_dir, a.out, a.episodes, a.seed)
+    ev = meta["evaluation"]
+    print(f"wrote {Path(a.out).with_suffix('.npz')}: mean return {ev['mean_return']:.1f} "
+          f"+- {ev['std_return']:.1f} over {ev['episodes']} episodes")
+    return 0
+
+
+# ============================================================================================
+# The paper's Fig. 6: 4 tasks x {0, 0.1, decay} x seeds
+# ============================================================================================
+
+FIG6_ENVS = ("HalfCheetah-v5", "Hopper-v5", "InvertedDoublePendulum-v5", "Swimmer-v5")
+FIG6_VARIANTS = ("0", "0.1", "decay")
+
+
+@dataclass
+class _Trial:
+    env: str
+    variant: str
+    seed: int
+    run_dir: Path
+    argv: list[str] = field(default_factory=list)
+
+
+def _run_trial(trial: _Trial) -> str:
+    cfg = parse_config(trial.argv)
+    train(cfg, command=shlex.join(["python", "-m", "regq_agent.ddpg", *trial.argv]))
+    return str(trial.run_dir)
+
+
+def fig6_main(argv: Sequence[str] | None = None) -> int:
+    """``python -m regq_agent.ddpg fig6``: run (resumably) and aggregate the Fig. 6 comparison.
+
+    Finished trials (``done.json`` present) are skipped; unfinished ones resume from their
+    checkpoint. Writes ``<csv>`` (env, variant, seed, steps, eval_return, eval_return_std) and
+    ``<png_prefix>_<env>.png`` per task: mean over seeds with a +-1 std band per variant and the
+    reference actor's mean return as a black line (as the paper's Fig. 6).
+    """
+    p = argparse.ArgumentParser(prog="python -m regq_agent.ddpg fig6",
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+                                description=fig6_main.__doc__)
+    p.add_argument("--envs", nargs="+", default=list(FIG6_ENVS), help="tasks")
+    p.add_argument("--variants", nargs="+", default=list(FIG6_VARIANTS), help="alpha schedules")
+    p.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2], help="seeds")
+    p.add_argument("--steps", type=int, default=60_000, help="env steps per trial")
+    p.add_argument("--eval-every", type=int, default=5000, help="env steps between evaluations")
+    p.add_argument("--eval-episodes", type=int, default=5, help="episodes per evaluation")
+    p.add_argument("--runs-dir", default="runs/mujoco_fig6", help="one folder per trial")
+    p.add_argument("--csv", default="results/mujoco_fig6.csv", help="aggregated results")
+    p.add_argument("--png-prefix", default="results/mujoco_fig6", help="PNG per task prefix")
+    p.add_argument("--jobs", type=int, default=1, help="trials run in parallel (1 thread each)")
+    p.add_argument("--no-run", action="store_true", help="only aggregate existing trials")
+    p.add_argument("--extra", default="", help="extra DDPG flags for every trial, one string")
+    a = p.parse_args(argv)
+
+    trials = []
+    for env_id in a.envs:
+        for variant in a.variants:
+            for seed in a.seeds:
+                run_dir = Path(a.runs_dir) / env_id / f"alpha_{variant}" / f"seed_{seed}"
+                targv = ["--env", env_id, "--alpha", variant, "--seed", str(seed),
+                         "--steps", str(a.steps), "--eval-every", str(a.eval_every),
+                         "--eval-episodes", str(a.eval_episodes), "--out", str(run_dir),
+                         "--resume", "--no-progress", *shlex.split(a.extra)]
+                trials.append(_Trial(env_id, variant, seed, run_dir, targv))
+    todo = [t for t in trials if not _trial_finished(t.run_dir, a.steps)]
+    if not a.no_run and todo:
+        from tqdm import tqdm
+
+        print(f"fig6: {len(trials) - len(todo)} of {len(trials)} trials done, running "
+              f"{len(todo)} ({a.jobs} at a time)", flush=True)
+        if a.jobs == 1:
+            for t in tqdm(todo, desc="fig6 trials"):
+                _run_trial(t)
+        else:
+            import multiprocessing as mp
+            from concurrent.futures import ProcessPoolExecutor, as_completed
+
+            with ProcessPoolExecutor(a.jobs, mp_context=mp.get_context("spawn")) as pool:
+                futures = [pool.submit(_run_trial, t) for t in todo]
+                for fut in tqdm(as_completed(futures), total=len(futures), desc="fig6 trials"):
+                    fut.result()
+    _aggregate_fig6(trials, Path(a.csv), a.png_prefix)
+    return 0
+
+
+def _trial_finished(run_dir: Path, steps: int) -> bool:
+    done = run_dir / "done.json"
+    if not done.is_file():
+        return False
+    try:
+        return int(json.loads(done.read_text())["step"]) >= steps
+    except (ValueError, KeyError):
+        return False
+
+
+def _aggregate_fig6(trials: list[_Trial], csv_path: Path, png_prefix: str) -> None:
+    rows = []
+    for t in trials:
+        path = t.run_dir / EVAL_CSV
+        if not path.is_file():
+            continue
+        with open(path, newline="") as f:
+            for r in csv.DictReader(f):
+                rows.append({"env": t.env, "variant": t.variant, "seed": t.seed,
+                             "steps": int(r["step"]), "eval_return": float(r["eval_return_mean"]),
+                             "eval_return_std": float(r["eval_return_std"])})
+    csv_path.parent.mkdir(parents=True, exist_ok=True)
+    with open(csv_path, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=["env", "variant", "seed", "steps", "eval_return",
+                                               "eval_return_std"], lineterminator="\n")
+        writer.writeheader()
+        writer.writerows(rows)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    labels = {"0": "alpha = 0 (DDPG)", "0.1": "alpha = 0.1", "decay": "alpha: exp. decay"}
+    for env_id in dict.fromkeys(t.env for t in trials):
+        env_rows = [r for r in rows if r["env"] == env_id]
+        if not env_rows:
+            continue
+        fig, ax = plt.subplots(figsize=(6, 3.5))
+        for variant in dict.fromkeys(t.variant for t in trials):
+            vr = [r for r in env_rows if r["variant"] == variant]
+            if not vr:
+                continue
+            steps = sorted({r["steps"] for r in vr})
+            per_step = [[r["eval_return"] for r in vr if r["steps"] == s] for s in steps]
+            mean = np.array([np.mean(v) for v in per_step])
+            std = np.array([np.std(v) for v in per_step])
+            n_seeds = len({r["seed"] for r in vr})
+            ax.plot(steps, mean, label=f"{labels.get(variant, variant)} ({n_seeds} seeds)")
+            ax.fill_between(steps, mean - std, mean + std, alpha=0.2)
+        ref_mean = reference_mean_return(env_id)
+        if ref_mean is not None:
+            ax.axhline(ref_mean, color="black", lw=2, label="reference actor")
+        ax.set_title(env_id)
+        ax.set_xlabel("environment steps")
+        ax.set_ylabel("evaluation return")
+        ax.legend(loc="best", fontsize=8)
+        fig.tight_layout()
+        fig.savefig(f"{png_prefix}_{env_id}.png", dpi=100)
+        plt.close(fig)
+
+
+# ============================================================================================
+# CLI
+# ============================================================================================
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m regq_agent.ddpg [export|fig6] ...``; returns the exit status."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    if args and args[0] == "export":
+        return export_main(args[1:])
+    if args and args[0] == "fig6":
+        return fig6_main(args[1:])
+    cfg = parse_config(args)
+    result = train(cfg, command=shlex.join(["python", "-m", "regq_agent.ddpg", *args]))
+    if result["finished"]:
+        last = result["eval"][-1]
+        print(f"done: {result['step']} steps, final eval return {last['eval_return_mean']:.1f}"
+              f" +- {last['eval_return_std']:.1f}; {result['sps']:.0f} env steps/s; "
+              f"outputs in {result['out']}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
