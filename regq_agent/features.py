@@ -189,12 +189,16 @@ class GoogLeNet(nn.Module):
         self._init_weights()
 
     def _init_weights(self) -> None:
-        # torchvision's scheme: truncated normal (std 0.01) weights, BN scale 1 / shift 0.
+        # Conv: He (fan-in) init, so a fresh net in eval mode (BN running_var = 1) keeps unit-scale
+        # activations. torchvision's std-0.01 init shrinks them ~0.4x per layer until they are
+        # float32 denormals, which made CPU inference ~10x slower before any fine-tuning.
+        # Linear: torchvision's truncated normal (std 0.01). BN: scale 1, shift 0.
         for m in self.modules():
-            if isinstance(m, nn.Conv2d | nn.Linear):
+            if isinstance(m, nn.Conv2d):
+                nn.init.kaiming_normal_(m.weight, mode="fan_in", nonlinearity="relu")
+            elif isinstance(m, nn.Linear):
                 nn.init.trunc_normal_(m.weight, mean=0.0, std=0.01, a=-2.0, b=2.0)
-                if m.bias is not None:
-                    nn.init.zeros_(m.bias)
+                nn.init.zeros_(m.bias)
             elif isinstance(m, nn.BatchNorm2d):
                 nn.init.ones_(m.weight)
                 nn.init.zeros_(m.bias)

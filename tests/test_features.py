@@ -247,3 +247,13 @@ def test_fine_tune_step_reduces_supervised_loss():
         opt.step()
         losses.append(loss.item())
     assert losses[-1] < losses[0]
+
+
+def test_fresh_frozen_net_keeps_unit_scale_activations():
+    # Tiny activations in eval mode become float32 denormals, which are ~10x slower on CPU.
+    torch.manual_seed(0)
+    net = FeatureNet(action_dim=1, input_size=64).freeze()
+    frames = torch.randint(0, 256, (4, 64, 64, 3), dtype=torch.uint8)
+    with torch.no_grad():
+        pooled = net.backbone.pooled(preprocess_images(frames))
+    assert pooled.abs().mean() > 1e-2
