@@ -238,7 +238,7 @@ def test_fine_tune_step_reduces_supervised_loss():
     net = FeatureNet(action_dim=1, input_size=32)
     frames = torch.randint(0, 256, (8, 32, 32, 3), dtype=torch.uint8)
     target = torch.full((8, 1), 0.5)
-    opt = torch.optim.Adam(net.parameters(), lr=1e-3)
+    opt = torch.optim.Adam(net.parameters(), lr=1e-4)
     losses = []
     for _ in range(5):
         loss = supervised_loss(net(frames), target)
