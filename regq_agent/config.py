@@ -1,0 +1,326 @@
+"""Configuration of the racing pipeline: a dataclass, named presets, CLI and JSON.
+
+Every field carries a one-line help text (``field(metadata={"help": ...})``) that
+:func:`build_parser` turns into ``--help``. Table I's names are given in brackets.
+
+Presets:
+
+* ``paper``: Table I exactly, plus the paper's other stated choices (alpha 0.25, the best of
+  Table III; a few thousand supervised states; tens of epochs). Values the paper does not give
+  (batch size, fine-tuning epochs, pretraining steps, replay capacity) are marked
+  "not in the paper" in the field help. Meant for a GPU.
+* ``cpu``: the default; same networks as ``paper`` (Table I widths), fewer episodes and updates
+  so the whole run finishes on two CPU cores in at most ~45 minutes. **Provisional** values,
+  sized from measurements on the 2-core dev machine (GoogLeNet 96x96 inference ~150 img/s at
+  batch 1, ~500 img/s at batch 32; fine-tuning ~100 img/s; one fused-Adam step of a 2002-wide
+  network at batch 64 ~20-35 ms; the env itself ~10k steps/s): per epoch ~6000 test steps
+  (~60 s, feature extraction bound) + 1500 critic and 1500 actor steps (~110 s); 10 epochs
+  ~28 min, plus ~5 min for the dataset, fine-tuning and pretraining. To be re-timed by the lead.
+* ``smoke``: a first look / CI run, under 3 minutes: small images, short episodes, tiny widths.
+
+>>> cfg = PRESETS["cpu"]
+>>> cfg.gamma, cfg.actor_hidden
+(0.9, (2002, 2002))
+>>> from_json(to_json(cfg)) == cfg
+True
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import types
+import typing
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+__all__ = [
+    "PRESETS",
+    "RacingConfig",
+    "build_parser",
+    "config_from_args",
+    "from_dict",
+    "from_json",
+    "parse_config",
+    "to_dict",
+    "to_json",
+]
+
+
+def _f(default: Any, help: str) -> Any:
+    return field(default=default, metadata={"help": help})
+
+
+@dataclass(frozen=True)
+class RacingConfig:
+    """Everything a racing run needs (Algorithm 1 and Table I); see the presets."""
+
+    # --- run ---------------------------------------------------------------------------------
+    preset: str = _f("cpu", "name of the preset these values started from (recorded in results)")
+    seed: int = _f(0, "seed for torch, numpy and the env")
+    torch_threads: int = _f(2, "torch intra-op threads (CPU)")
+    device: str = _f("cpu", "torch device for training: 'cpu', 'cuda' or 'auto'")
+
+    # --- environment -------------------------------------------------------------------------
+    track: str = _f("default", "track name in assets/tracks or path to a track file")
+    image_size: int = _f(96, "env observation side in pixels (square RGB frames)")
+    feature_input_size: int = _f(96, "side the frames are resized to for GoogLeNet (>= 15)")
+    n_bot_episodes: int = _f(5, "episodes of the bot baseline (Table II: 5)")
+
+    # --- supervised stage --------------------------------------------------------------------
+    dataset_size: int = _f(3000, "supervised dataset states driven by the bot (paper: a few 1000)")
+    finetune_epochs: int = _f(
+        3, "feature-network fine-tuning epochs over the dataset (not in paper)"
+    )
+    finetune_batch_size: int = _f(32, "images per fine-tuning step (not in the paper)")
+    backbone_weights: str | None = _f(
+        None, "torchvision googlenet state-dict file for the backbone; none: train from scratch"
+    )
+    pretrain_steps: int = _f(
+        2000, "momentum-SGD steps of actor pretraining on loss (7) (not in paper)"
+    )
+    supervised_lr: float = _f(1e-4, "supervised learning rate (Table I: 1e-4)")
+    supervised_momentum: float = _f(0.9, "supervised momentum (Table I: 0.9)")
+    soft_update: float = _f(0.1, "soft update coefficient for parameter smoothing (Table I: 0.1)")
+    supervised_eps: float = _f(1e-2, "epsilon of loss (7) (paper: 1e-2)")
+
+    # --- reinforcement stage (Algorithm 1) ---------------------------------------------------
+    epochs: int = _f(10, "NUM_EPOCHS; epoch 0's test episodes measure the pretrained actor")
+    n_testing_episodes: int = _f(2, "[N_TESTING_EPISODES] test episodes per epoch (Table I: 5)")
+    l_testing_episodes: int = _f(
+        3000, "[L_TESTING_EPISODES] steps per test episode (Table I: 3000)"
+    )
+    n_gd_update_critic: int = _f(
+        1500, "[N_GD_UPDATE_CRITIC] critic steps per epoch (Table I: 12500)"
+    )
+    n_gd_update_actor: int = _f(1500, "[N_GD_UPDATE_ACTOR] actor steps per epoch (Table I: 12500)")
+    actor_lr: float = _f(1e-4, "actor Adam learning rate (Table I: 1e-4)")
+    critic_lr: float = _f(1e-5, "critic Adam learning rate (Table I: 1e-5)")
+    gamma: float = _f(0.9, "discount factor gamma (Table I: 0.9)")
+    alpha: float = _f(0.25, "regularisation weight alpha of eq. (4) (paper's best: 0.25)")
+    rho_eps: float = _f(1e-4, "epsilon of rho, eq. (8) (paper: 1e-4)")
+    boundary_augmentation: bool = _f(True, "add critic samples Q(x, -1) = Q(x, 1) = 0")
+    batch_size: int = _f(64, "replay samples per critic/actor step (not in the paper)")
+    replay_capacity: int = _f(100_000, "replay buffer capacity in steps (not in the paper)")
+
+    # --- networks (Fig. 2, Table I) ----------------------------------------------------------
+    feature_dim: int = _f(1001, "width of the feature layer after the 1001 logits (paper: 1001)")
+    actor_hidden: tuple[int, ...] = _f((2002, 2002), "actor FC1, FC2 sizes (Table I: 2002 2002)")
+    critic_hidden: tuple[int, ...] = _f((2005, 2005), "critic FC1, FC2 sizes (Table I: 2005 2005)")
+
+    def __post_init__(self) -> None:
+        # tuples may arrive as lists (JSON, argparse)
+        for name in ("actor_hidden", "critic_hidden"):
+            value = getattr(self, name)
+            if not isinstance(value, tuple):
+                object.__setattr__(self, name, tuple(value))
+        problems = []
+        positive_ints = (
+            "torch_threads", "image_size", "n_bot_episodes", "dataset_size",
+            "finetune_batch_size", "epochs", "n_testing_episodes", "l_testing_episodes",
+            "batch_size", "replay_capacity", "feature_dim",
+        )  # fmt: skip
+        for name in positive_ints:
+            v = getattr(self, name)
+            if not isinstance(v, int) or isinstance(v, bool) or v < 1:
+                problems.append(f"{name} must be an int >= 1, got {v!r}")
+        for name in (
+            "finetune_epochs",
+            "pretrain_steps",
+            "n_gd_update_critic",
+            "n_gd_update_actor",
+        ):
+            v = getattr(self, name)
+            if not isinstance(v, int) or isinstance(v, bool) or v < 0:
+                problems.append(f"{name} must be an int >= 0, got {v!r}")
+        for name in ("supervised_lr", "actor_lr", "critic_lr", "supervised_eps", "rho_eps"):
+            v = getattr(self, name)
+            if not isinstance(v, int | float) or not v > 0:
+                problems.append(f"{name} must be > 0, got {v!r}")
+        for name in ("supervised_momentum", "soft_update", "gamma"):
+            v = getattr(self, name)
+            if not isinstance(v, int | float) or not 0 <= v <= 1:
+                problems.append(f"{name} must be in [0, 1], got {v!r}")
+        if not isinstance(self.alpha, int | float) or self.alpha < 0:
+            problems.append(f"alpha must be >= 0, got {self.alpha!r}")
+        if self.feature_input_size < 15:
+            problems.append(f"feature_input_size must be >= 15, got {self.feature_input_size}")
+        for name in ("actor_hidden", "critic_hidden"):
+            v = getattr(self, name)
+            if not v or any(not isinstance(h, int) or h < 1 for h in v):
+                problems.append(f"{name} must be one or more ints >= 1, got {v!r}")
+        if self.device not in ("cpu", "cuda", "auto") and not self.device.startswith("cuda:"):
+            problems.append(f"device must be 'cpu', 'cuda[:N]' or 'auto', got {self.device!r}")
+        if problems:
+            raise ValueError("invalid RacingConfig: " + "; ".join(problems))
+
+    def replace(self, **changes: Any) -> RacingConfig:
+        """A copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+
+# Table I exactly; the rest as stated in the paper or marked "not in the paper" in the help.
+_PAPER = RacingConfig(
+    preset="paper",
+    device="auto",
+    dataset_size=3000,
+    finetune_epochs=10,
+    pretrain_steps=10_000,
+    epochs=30,
+    n_testing_episodes=5,
+    l_testing_episodes=3000,
+    n_gd_update_critic=12_500,
+    n_gd_update_actor=12_500,
+    actor_lr=1e-4,
+    critic_lr=1e-5,
+    supervised_lr=1e-4,
+    supervised_momentum=0.9,
+    soft_update=0.1,
+    gamma=0.9,
+    actor_hidden=(2002, 2002),
+    critic_hidden=(2005, 2005),
+    alpha=0.25,
+    batch_size=64,
+    replay_capacity=500_000,  # 30 epochs x 15000 steps = 450k rows, ~0.9 GB of float16 features
+)
+
+# Provisional, see the module docstring: paper networks, scaled-down counts.
+_CPU = RacingConfig(preset="cpu")
+
+# Provisional: a first look in < 3 minutes; small frames, short episodes, tiny networks.
+_SMOKE = RacingConfig(
+    preset="smoke",
+    image_size=48,
+    feature_input_size=48,
+    n_bot_episodes=1,
+    dataset_size=200,
+    finetune_epochs=1,
+    finetune_batch_size=16,
+    pretrain_steps=50,
+    epochs=2,
+    n_testing_episodes=1,
+    l_testing_episodes=200,
+    n_gd_update_critic=50,
+    n_gd_update_actor=50,
+    batch_size=32,
+    replay_capacity=2000,
+    actor_hidden=(64, 64),
+    critic_hidden=(64, 64),
+)
+
+#: Named presets; ``cpu`` is the default of ``python -m regq_agent.run``.
+PRESETS: dict[str, RacingConfig] = {"paper": _PAPER, "cpu": _CPU, "smoke": _SMOKE}
+
+
+# ------------------------------------------------------------------------------ dict / JSON
+def to_dict(config: RacingConfig) -> dict[str, Any]:
+    """Plain dict of all fields (tuples become lists), for JSON and checkpoints."""
+    return {
+        f.name: list(v) if isinstance(v := getattr(config, f.name), tuple) else v
+        for f in dataclasses.fields(config)
+    }
+
+
+def from_dict(data: dict[str, Any], cls: type[RacingConfig] = RacingConfig) -> RacingConfig:
+    """Inverse of :func:`to_dict`; unknown keys raise ``ValueError``, missing keys get defaults."""
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - names)
+    if unknown:
+        raise ValueError(f"unknown {cls.__name__} fields: {unknown}")
+    return cls(**data)
+
+
+def to_json(config: RacingConfig, indent: int = 2) -> str:
+    """JSON text of all fields (what a run saves as ``config.json``)."""
+    return json.dumps(to_dict(config), indent=indent, sort_keys=False)
+
+
+def from_json(text: str, cls: type[RacingConfig] = RacingConfig) -> RacingConfig:
+    """Config from :func:`to_json` output."""
+    data = json.loads(text)
+    if not isinstance(data, dict):
+        raise ValueError(f"config JSON must be an object, got {type(data).__name__}")
+    return from_dict(data, cls)
+
+
+# ------------------------------------------------------------------------------ CLI
+def _str2bool(text: str) -> bool:
+    low = text.lower()
+    if low in ("1", "true", "yes", "on"):
+        return True
+    if low in ("0", "false", "no", "off"):
+        return False
+    raise argparse.ArgumentTypeError(f"expected a boolean (true/false), got {text!r}")
+
+
+def _none_or(kind: type) -> typing.Callable[[str], Any]:
+    def convert(text: str) -> Any:
+        return None if text.lower() in ("none", "") else kind(text)
+
+    convert.__name__ = kind.__name__
+    return convert
+
+
+def build_parser(
+    parser: argparse.ArgumentParser | None = None,
+    cls: type[RacingConfig] = RacingConfig,
+) -> argparse.ArgumentParser:
+    """Add ``--preset`` and one ``--field-name`` option per config field to ``parser``.
+
+    Field options default to "not given" (``argparse.SUPPRESS``), so :func:`config_from_args`
+    can apply only what the user typed on top of the chosen preset. ``--help`` shows each
+    field's help text and the ``cpu`` preset's value.
+    """
+    if parser is None:
+        parser = argparse.ArgumentParser(
+            description="Regularised actor-critic on RegQRacing-v0",
+            formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        )
+    parser.add_argument(
+        "--preset",
+        choices=sorted(PRESETS),
+        default="cpu",
+        help="starting values: paper (Table I, GPU), cpu (default, <= ~45 min), smoke (< 3 min)",
+    )
+    hints = typing.get_type_hints(cls)
+    group = parser.add_argument_group("config fields (override the preset)")
+    for f in dataclasses.fields(cls):
+        if f.name == "preset":
+            continue
+        option = "--" + f.name.replace("_", "-")
+        hint = hints[f.name]
+        help_text = f"{f.metadata.get('help', '')} [cpu: {getattr(PRESETS['cpu'], f.name)}]"
+        kwargs: dict[str, Any] = {"dest": f.name, "default": argparse.SUPPRESS, "help": help_text}
+        origin = typing.get_origin(hint)
+        if hint is bool:
+            kwargs.update(type=_str2bool, metavar="BOOL")
+        elif origin is tuple:
+            kwargs.update(type=typing.get_args(hint)[0], nargs="+", metavar="N")
+        elif origin in (typing.Union, types.UnionType):
+            inner = next(a for a in typing.get_args(hint) if a is not type(None))
+            kwargs.update(type=_none_or(inner), metavar=inner.__name__.upper())
+        else:
+            kwargs.update(type=hint, metavar=hint.__name__.upper())
+        group.add_argument(option, **kwargs)
+    return parser
+
+
+def config_from_args(
+    args: argparse.Namespace, cls: type[RacingConfig] = RacingConfig
+) -> RacingConfig:
+    """The preset named by ``args.preset`` with every field option the user gave applied."""
+    base = PRESETS[getattr(args, "preset", "cpu")]
+    names = {f.name for f in dataclasses.fields(cls)} - {"preset"}
+    changes = {k: v for k, v in vars(args).items() if k in names}
+    if "actor_hidden" in changes:
+        changes["actor_hidden"] = tuple(changes["actor_hidden"])
+    if "critic_hidden" in changes:
+        changes["critic_hidden"] = tuple(changes["critic_hidden"])
+    return dataclasses.replace(base, **changes)
+
+
+def parse_config(argv: Sequence[str] | None = None) -> RacingConfig:
+    """Parse a command line (``sys.argv[1:]`` if ``None``) into a config."""
+    return config_from_args(build_parser().parse_args(argv))

@@ -1,0 +1,144 @@
+"""RacingConfig: Table I preset, validation, CLI generated from the fields, JSON round trip."""
+
+import dataclasses
+import json
+
+import pytest
+
+from regq_agent.config import (
+    PRESETS,
+    RacingConfig,
+    build_parser,
+    from_dict,
+    from_json,
+    parse_config,
+    to_dict,
+    to_json,
+)
+
+
+def test_paper_preset_is_table_one():
+    p = PRESETS["paper"]
+    assert p.n_gd_update_critic == 12500
+    assert p.n_gd_update_actor == 12500
+    assert p.l_testing_episodes == 3000
+    assert p.n_testing_episodes == 5
+    assert p.actor_lr == 1e-4
+    assert p.critic_lr == 1e-5
+    assert p.supervised_lr == 1e-4
+    assert p.supervised_momentum == 0.9
+    assert p.soft_update == 0.1
+    assert p.gamma == 0.9
+    assert p.actor_hidden == (2002, 2002)
+    assert p.critic_hidden == (2005, 2005)
+    assert p.feature_dim == 1001
+    assert p.alpha == 0.25  # Table III's best
+    assert p.supervised_eps == 1e-2 and p.rho_eps == 1e-4
+
+
+def test_presets_named_and_recorded():
+    assert set(PRESETS) == {"paper", "cpu", "smoke"}
+    for name, cfg in PRESETS.items():
+        assert cfg.preset == name
+    # the cpu preset keeps the paper's networks and constants, only counts are scaled
+    cpu, paper = PRESETS["cpu"], PRESETS["paper"]
+    for name in ("actor_hidden", "critic_hidden", "gamma", "actor_lr", "critic_lr", "alpha"):
+        assert getattr(cpu, name) == getattr(paper, name), name
+    assert cpu.n_gd_update_critic < paper.n_gd_update_critic
+
+
+def test_every_field_has_help():
+    for f in dataclasses.fields(RacingConfig):
+        assert f.metadata.get("help"), f.name
+
+
+def test_json_roundtrip_all_presets():
+    for cfg in PRESETS.values():
+        text = to_json(cfg)
+        assert json.loads(text)["actor_hidden"] == list(cfg.actor_hidden)
+        assert from_json(text) == cfg
+        assert from_dict(to_dict(cfg)) == cfg
+
+
+def test_from_json_rejects_unknown_and_bad():
+    with pytest.raises(ValueError, match="unknown RacingConfig fields"):
+        from_dict({"gama": 0.9})
+    with pytest.raises(ValueError, match="object"):
+        from_json("[1, 2]")
+    with pytest.raises(ValueError, match="gamma"):
+        from_dict({"gamma": 1.5})
+
+
+@pytest.mark.parametrize(
+    "changes",
+    [
+        {"epochs": 0},
+        {"batch_size": -1},
+        {"actor_lr": 0.0},
+        {"alpha": -0.1},
+        {"actor_hidden": ()},
+        {"critic_hidden": (5, 0)},
+        {"feature_input_size": 8},
+        {"device": "tpu"},
+        {"n_gd_update_actor": 1.5},
+    ],
+)
+def test_validation(changes):
+    with pytest.raises(ValueError, match="invalid RacingConfig"):
+        PRESETS["cpu"].replace(**changes)
+
+
+def test_frozen():
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        PRESETS["cpu"].alpha = 1.0
+
+
+def test_cli_defaults_to_cpu_preset():
+    assert parse_config([]) == PRESETS["cpu"]
+    assert parse_config(["--preset", "smoke"]) == PRESETS["smoke"]
+
+
+def test_cli_overrides_on_top_of_preset():
+    cfg = parse_config(
+        [
+            "--preset",
+            "paper",
+            "--alpha",
+            "0.5",
+            "--seed",
+            "3",
+            "--actor-hidden",
+            "128",
+            "64",
+            "--boundary-augmentation",
+            "false",
+            "--backbone-weights",
+            "w.pth",
+        ]
+    )
+    assert cfg.preset == "paper"
+    assert cfg.alpha == 0.5 and cfg.seed == 3
+    assert cfg.actor_hidden == (128, 64)
+    assert cfg.boundary_augmentation is False
+    assert cfg.backbone_weights == "w.pth"
+    assert cfg.n_gd_update_critic == 12500  # untouched paper value
+    assert parse_config(["--backbone-weights", "none"]).backbone_weights is None
+
+
+def test_cli_help_shows_field_help(capsys):
+    parser = build_parser()
+    with pytest.raises(SystemExit):
+        parser.parse_args(["--help"])
+    out = " ".join(capsys.readouterr().out.split())  # undo line wrapping
+    assert "--n-gd-update-critic" in out
+    assert "N_GD_UPDATE_CRITIC" in out
+    assert "Table I: 12500" in out
+
+
+def test_cli_bad_value_errors(capsys):
+    with pytest.raises(SystemExit):
+        parse_config(["--epochs", "many"])
+    with pytest.raises(SystemExit):
+        parse_config(["--boundary-augmentation", "maybe"])
+    with pytest.raises(ValueError, match="epochs"):
+        parse_config(["--epochs", "0"])
