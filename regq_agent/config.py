@@ -7,7 +7,7 @@ Presets:
 
 * ``paper``: Table I exactly, plus the paper's other stated choices (alpha 0.25, the best of
   Table III; a few thousand supervised states; tens of epochs). Values the paper does not give
-  (batch size, fine-tuning epochs, pretraining steps, replay capacity) are marked
+  (batch size, fine-tuning schedule, pretraining steps, replay capacity) are marked
   "not in the paper" in the field help. Meant for a GPU.
 * ``cpu``: the default; same networks as ``paper`` (Table I widths), fewer episodes and updates
   so the whole run finishes on two CPU cores in at most ~45 minutes. **Provisional** values,
@@ -32,13 +32,14 @@ import dataclasses
 import json
 import types
 import typing
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 __all__ = [
     "PRESETS",
     "RacingConfig",
+    "add_config_arguments",
     "build_parser",
     "config_from_args",
     "from_dict",
@@ -65,16 +66,22 @@ class RacingConfig:
 
     # --- environment -------------------------------------------------------------------------
     track: str = _f("default", "track name in assets/tracks or path to a track file")
-    image_size: int = _f(96, "env observation side in pixels (square RGB frames)")
-    feature_input_size: int = _f(96, "side the frames are resized to for GoogLeNet (>= 15)")
+    obs_size: int = _f(96, "env observation side in pixels (square RGB frames)")
+    image_size: int = _f(96, "side frames are resized to for GoogLeNet (>= 15; = obs_size: none)")
     n_bot_episodes: int = _f(5, "episodes of the bot baseline (Table II: 5)")
 
     # --- supervised stage --------------------------------------------------------------------
     dataset_size: int = _f(3000, "supervised dataset states driven by the bot (paper: a few 1000)")
-    finetune_epochs: int = _f(
+    dataset_episode_steps: int = _f(3000, "episode length while collecting the dataset")
+    dataset_steer_noise: float = _f(
+        0.1, "std of Gaussian noise on the bot's executed steering while recording (not in paper)"
+    )
+    feature_epochs: int = _f(
         3, "feature-network fine-tuning epochs over the dataset (not in paper)"
     )
-    finetune_batch_size: int = _f(32, "images per fine-tuning step (not in the paper)")
+    feature_batch_size: int = _f(32, "images per fine-tuning step (not in the paper)")
+    feature_optimizer: str = _f("adam", "fine-tuning optimiser: 'sgd' (momentum 0.9) or 'adam'")
+    feature_lr: float = _f(3e-4, "fine-tuning learning rate (paper: supervised lr 1e-4)")
     backbone_weights: str | None = _f(
         None, "torchvision googlenet state-dict file for the backbone; none: train from scratch"
     )
@@ -85,9 +92,12 @@ class RacingConfig:
     supervised_momentum: float = _f(0.9, "supervised momentum (Table I: 0.9)")
     soft_update: float = _f(0.1, "soft update coefficient for parameter smoothing (Table I: 0.1)")
     supervised_eps: float = _f(1e-2, "epsilon of loss (7) (paper: 1e-2)")
+    stop_after_pretrain: bool = _f(False, "stop after actor pretraining (no RL epochs)")
 
     # --- reinforcement stage (Algorithm 1) ---------------------------------------------------
-    epochs: int = _f(10, "NUM_EPOCHS; epoch 0's test episodes measure the pretrained actor")
+    epochs: int = _f(
+        10, "NUM_EPOCHS of updates; epochs + 1 test rounds (epoch 0: the pretrained actor)"
+    )
     n_testing_episodes: int = _f(2, "[N_TESTING_EPISODES] test episodes per epoch (Table I: 5)")
     l_testing_episodes: int = _f(
         3000, "[L_TESTING_EPISODES] steps per test episode (Table I: 3000)"
@@ -99,11 +109,12 @@ class RacingConfig:
     actor_lr: float = _f(1e-4, "actor Adam learning rate (Table I: 1e-4)")
     critic_lr: float = _f(1e-5, "critic Adam learning rate (Table I: 1e-5)")
     gamma: float = _f(0.9, "discount factor gamma (Table I: 0.9)")
+    reward_scale: float = _f(1.0, "factor on rewards in the TD target (> 0; paper: 1)")
     alpha: float = _f(0.25, "regularisation weight alpha of eq. (4) (paper's best: 0.25)")
     rho_eps: float = _f(1e-4, "epsilon of rho, eq. (8) (paper: 1e-4)")
     boundary_augmentation: bool = _f(True, "add critic samples Q(x, -1) = Q(x, 1) = 0")
     batch_size: int = _f(64, "replay samples per critic/actor step (not in the paper)")
-    replay_capacity: int = _f(100_000, "replay buffer capacity in steps (not in the paper)")
+    buffer_capacity: int = _f(100_000, "replay buffer capacity in steps (not in the paper)")
 
     # --- networks (Fig. 2, Table I) ----------------------------------------------------------
     feature_dim: int = _f(1001, "width of the feature layer after the 1001 logits (paper: 1001)")
@@ -118,24 +129,23 @@ class RacingConfig:
                 object.__setattr__(self, name, tuple(value))
         problems = []
         positive_ints = (
-            "torch_threads", "image_size", "n_bot_episodes", "dataset_size",
-            "finetune_batch_size", "epochs", "n_testing_episodes", "l_testing_episodes",
-            "batch_size", "replay_capacity", "feature_dim",
+            "torch_threads", "obs_size", "n_bot_episodes", "dataset_size",
+            "dataset_episode_steps", "feature_batch_size", "epochs", "n_testing_episodes",
+            "l_testing_episodes", "batch_size", "buffer_capacity", "feature_dim",
         )  # fmt: skip
         for name in positive_ints:
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool) or v < 1:
                 problems.append(f"{name} must be an int >= 1, got {v!r}")
-        for name in (
-            "finetune_epochs",
-            "pretrain_steps",
-            "n_gd_update_critic",
-            "n_gd_update_actor",
-        ):
+        for name in ("feature_epochs", "pretrain_steps", "n_gd_update_critic", "n_gd_update_actor"):
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool) or v < 0:
                 problems.append(f"{name} must be an int >= 0, got {v!r}")
-        for name in ("supervised_lr", "actor_lr", "critic_lr", "supervised_eps", "rho_eps"):
+        positive = (
+            "supervised_lr", "actor_lr", "critic_lr", "feature_lr", "supervised_eps", "rho_eps",
+            "reward_scale",
+        )  # fmt: skip
+        for name in positive:
             v = getattr(self, name)
             if not isinstance(v, int | float) or not v > 0:
                 problems.append(f"{name} must be > 0, got {v!r}")
@@ -143,10 +153,16 @@ class RacingConfig:
             v = getattr(self, name)
             if not isinstance(v, int | float) or not 0 <= v <= 1:
                 problems.append(f"{name} must be in [0, 1], got {v!r}")
-        if not isinstance(self.alpha, int | float) or self.alpha < 0:
-            problems.append(f"alpha must be >= 0, got {self.alpha!r}")
-        if self.feature_input_size < 15:
-            problems.append(f"feature_input_size must be >= 15, got {self.feature_input_size}")
+        for name in ("alpha", "dataset_steer_noise"):
+            v = getattr(self, name)
+            if not isinstance(v, int | float) or v < 0:
+                problems.append(f"{name} must be >= 0, got {v!r}")
+        if not isinstance(self.image_size, int) or self.image_size < 15:
+            problems.append(f"image_size must be an int >= 15, got {self.image_size!r}")
+        if self.feature_optimizer not in ("sgd", "adam"):
+            problems.append(
+                f"feature_optimizer must be 'sgd' or 'adam', got {self.feature_optimizer!r}"
+            )
         for name in ("actor_hidden", "critic_hidden"):
             v = getattr(self, name)
             if not v or any(not isinstance(h, int) or h < 1 for h in v):
@@ -160,13 +176,25 @@ class RacingConfig:
         """A copy with some fields changed (validated again)."""
         return dataclasses.replace(self, **changes)
 
+    def to_dict(self) -> dict[str, Any]:
+        """Plain dict of all fields (tuples become lists), for JSON and checkpoints."""
+        return to_dict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> RacingConfig:
+        """Inverse of :meth:`to_dict`; unknown keys raise ``ValueError``."""
+        return from_dict(data, cls)
+
 
 # Table I exactly; the rest as stated in the paper or marked "not in the paper" in the help.
 _PAPER = RacingConfig(
     preset="paper",
     device="auto",
     dataset_size=3000,
-    finetune_epochs=10,
+    dataset_steer_noise=0.0,
+    feature_epochs=10,
+    feature_optimizer="sgd",
+    feature_lr=1e-4,
     pretrain_steps=10_000,
     epochs=30,
     n_testing_episodes=5,
@@ -183,7 +211,7 @@ _PAPER = RacingConfig(
     critic_hidden=(2005, 2005),
     alpha=0.25,
     batch_size=64,
-    replay_capacity=500_000,  # 30 epochs x 15000 steps = 450k rows, ~0.9 GB of float16 features
+    buffer_capacity=500_000,  # 31 test rounds x 15000 steps = 465k rows; 500k x 2017 B = 1.0 GB
 )
 
 # Provisional, see the module docstring: paper networks, scaled-down counts.
@@ -192,12 +220,13 @@ _CPU = RacingConfig(preset="cpu")
 # Provisional: a first look in < 3 minutes; small frames, short episodes, tiny networks.
 _SMOKE = RacingConfig(
     preset="smoke",
+    obs_size=48,
     image_size=48,
-    feature_input_size=48,
     n_bot_episodes=1,
     dataset_size=200,
-    finetune_epochs=1,
-    finetune_batch_size=16,
+    dataset_episode_steps=200,
+    feature_epochs=1,
+    feature_batch_size=16,
     pretrain_steps=50,
     epochs=2,
     n_testing_episodes=1,
@@ -205,7 +234,7 @@ _SMOKE = RacingConfig(
     n_gd_update_critic=50,
     n_gd_update_actor=50,
     batch_size=32,
-    replay_capacity=2000,
+    buffer_capacity=2000,
     actor_hidden=(64, 64),
     critic_hidden=(64, 64),
 )
@@ -263,31 +292,21 @@ def _none_or(kind: type) -> typing.Callable[[str], Any]:
     return convert
 
 
-def build_parser(
-    parser: argparse.ArgumentParser | None = None,
+def add_config_arguments(
+    parser: argparse.ArgumentParser | argparse._ArgumentGroup,
     cls: type[RacingConfig] = RacingConfig,
-) -> argparse.ArgumentParser:
-    """Add ``--preset`` and one ``--field-name`` option per config field to ``parser``.
+    skip: Collection[str] = ("preset",),
+) -> None:
+    """Add one ``--field-name`` option per config field (except ``skip``) to ``parser``.
 
-    Field options default to "not given" (``argparse.SUPPRESS``), so :func:`config_from_args`
-    can apply only what the user typed on top of the chosen preset. ``--help`` shows each
-    field's help text and the ``cpu`` preset's value.
+    Options default to "not given" (``argparse.SUPPRESS``), so :func:`config_from_args` applies
+    only what the user typed on top of a preset. Help: the field's help text and the ``cpu``
+    preset's value. Booleans take ``true``/``false``, tuples one or more ints, optional paths
+    ``none``.
     """
-    if parser is None:
-        parser = argparse.ArgumentParser(
-            description="Regularised actor-critic on RegQRacing-v0",
-            formatter_class=argparse.ArgumentDefaultsHelpFormatter,
-        )
-    parser.add_argument(
-        "--preset",
-        choices=sorted(PRESETS),
-        default="cpu",
-        help="starting values: paper (Table I, GPU), cpu (default, <= ~45 min), smoke (< 3 min)",
-    )
     hints = typing.get_type_hints(cls)
-    group = parser.add_argument_group("config fields (override the preset)")
     for f in dataclasses.fields(cls):
-        if f.name == "preset":
+        if f.name in skip:
             continue
         option = "--" + f.name.replace("_", "-")
         hint = hints[f.name]
@@ -303,21 +322,42 @@ def build_parser(
             kwargs.update(type=_none_or(inner), metavar=inner.__name__.upper())
         else:
             kwargs.update(type=hint, metavar=hint.__name__.upper())
-        group.add_argument(option, **kwargs)
+        parser.add_argument(option, **kwargs)
+
+
+def build_parser(
+    parser: argparse.ArgumentParser | None = None,
+    cls: type[RacingConfig] = RacingConfig,
+) -> argparse.ArgumentParser:
+    """``--preset`` plus :func:`add_config_arguments` on a new (or the given) parser."""
+    if parser is None:
+        parser = argparse.ArgumentParser(
+            description="Regularised actor-critic on RegQRacing-v0",
+            formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        )
+    parser.add_argument(
+        "--preset",
+        choices=sorted(PRESETS),
+        default="cpu",
+        help="starting values: paper (Table I, GPU), cpu (default, <= ~45 min), smoke (< 3 min)",
+    )
+    group = parser.add_argument_group("config fields (override the preset)")
+    add_config_arguments(group, cls)
     return parser
 
 
-def config_from_args(
-    args: argparse.Namespace, cls: type[RacingConfig] = RacingConfig
-) -> RacingConfig:
-    """The preset named by ``args.preset`` with every field option the user gave applied."""
-    base = PRESETS[getattr(args, "preset", "cpu")]
-    names = {f.name for f in dataclasses.fields(cls)} - {"preset"}
+def config_from_args(args: argparse.Namespace, base: RacingConfig | None = None) -> RacingConfig:
+    """``base`` (default: the preset named by ``args.preset``) with the given field options.
+
+    The result's ``preset`` field names the preset it started from.
+    """
+    if base is None:
+        base = PRESETS[getattr(args, "preset", "cpu")]
+    names = {f.name for f in dataclasses.fields(base)} - {"preset"}
     changes = {k: v for k, v in vars(args).items() if k in names}
-    if "actor_hidden" in changes:
-        changes["actor_hidden"] = tuple(changes["actor_hidden"])
-    if "critic_hidden" in changes:
-        changes["critic_hidden"] = tuple(changes["critic_hidden"])
+    for name in ("actor_hidden", "critic_hidden"):
+        if name in changes:
+            changes[name] = tuple(changes[name])
     return dataclasses.replace(base, **changes)
 
 

@@ -8,7 +8,9 @@ import pytest
 from regq_agent.config import (
     PRESETS,
     RacingConfig,
+    add_config_arguments,
     build_parser,
+    config_from_args,
     from_dict,
     from_json,
     parse_config,
@@ -78,7 +80,10 @@ def test_from_json_rejects_unknown_and_bad():
         {"alpha": -0.1},
         {"actor_hidden": ()},
         {"critic_hidden": (5, 0)},
-        {"feature_input_size": 8},
+        {"image_size": 8},
+        {"feature_optimizer": "rmsprop"},
+        {"reward_scale": 0.0},
+        {"dataset_steer_noise": -0.1},
         {"device": "tpu"},
         {"n_gd_update_actor": 1.5},
     ],
@@ -142,3 +147,28 @@ def test_cli_bad_value_errors(capsys):
         parse_config(["--boundary-augmentation", "maybe"])
     with pytest.raises(ValueError, match="epochs"):
         parse_config(["--epochs", "0"])
+
+
+def test_methods_used_by_the_training_code():
+    cfg = PRESETS["smoke"]
+    assert RacingConfig.from_dict(cfg.to_dict()) == cfg
+    assert cfg.replace(alpha=1.0).alpha == 1.0
+
+
+def test_add_config_arguments_on_own_parser():
+    import argparse
+
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--preset", default="cpu")
+    parser.add_argument("--out")
+    add_config_arguments(parser, RacingConfig, skip={"preset"})
+    args = parser.parse_args(["--preset", "smoke", "--alpha", "0", "--out", "x"])
+    cfg = config_from_args(args, PRESETS[args.preset])
+    assert cfg.preset == "smoke" and cfg.alpha == 0.0
+    assert cfg.replace(alpha=PRESETS["smoke"].alpha) == PRESETS["smoke"]
+
+
+def test_paper_supervised_settings():
+    p = PRESETS["paper"]
+    assert p.feature_optimizer == "sgd" and p.feature_lr == 1e-4  # Table I supervised lr
+    assert p.dataset_steer_noise == 0.0 and p.reward_scale == 1.0
