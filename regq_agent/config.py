@@ -66,8 +66,8 @@ class RacingConfig:
 
     # --- environment -------------------------------------------------------------------------
     track: str = _f("default", "track name in assets/tracks or path to a track file")
-    obs_size: int = _f(96, "env observation side in pixels (square RGB frames)")
-    image_size: int = _f(96, "side frames are resized to for GoogLeNet (>= 15; = obs_size: none)")
+    image_size: int = _f(96, "env observation side in pixels (square RGB frames)")
+    feature_input_size: int = _f(96, "side frames are resized to for GoogLeNet (>= 15)")
     n_bot_episodes: int = _f(5, "episodes of the bot baseline (Table II: 5)")
 
     # --- supervised stage --------------------------------------------------------------------
@@ -76,12 +76,12 @@ class RacingConfig:
     dataset_steer_noise: float = _f(
         0.1, "std of Gaussian noise on the bot's executed steering while recording (not in paper)"
     )
-    feature_epochs: int = _f(
+    finetune_epochs: int = _f(
         3, "feature-network fine-tuning epochs over the dataset (not in paper)"
     )
-    feature_batch_size: int = _f(32, "images per fine-tuning step (not in the paper)")
-    feature_optimizer: str = _f("adam", "fine-tuning optimiser: 'sgd' (momentum 0.9) or 'adam'")
-    feature_lr: float = _f(3e-4, "fine-tuning learning rate (paper: supervised lr 1e-4)")
+    finetune_batch_size: int = _f(32, "images per fine-tuning step (not in the paper)")
+    finetune_optimizer: str = _f("adam", "fine-tuning optimiser: 'sgd' (momentum 0.9) or 'adam'")
+    finetune_lr: float = _f(3e-4, "fine-tuning learning rate (paper: supervised lr 1e-4)")
     backbone_weights: str | None = _f(
         None, "torchvision googlenet state-dict file for the backbone; none: train from scratch"
     )
@@ -114,7 +114,7 @@ class RacingConfig:
     rho_eps: float = _f(1e-4, "epsilon of rho, eq. (8) (paper: 1e-4)")
     boundary_augmentation: bool = _f(True, "add critic samples Q(x, -1) = Q(x, 1) = 0")
     batch_size: int = _f(64, "replay samples per critic/actor step (not in the paper)")
-    buffer_capacity: int = _f(100_000, "replay buffer capacity in steps (not in the paper)")
+    replay_capacity: int = _f(100_000, "replay buffer capacity in steps (not in the paper)")
 
     # --- networks (Fig. 2, Table I) ----------------------------------------------------------
     feature_dim: int = _f(1001, "width of the feature layer after the 1001 logits (paper: 1001)")
@@ -129,20 +129,25 @@ class RacingConfig:
                 object.__setattr__(self, name, tuple(value))
         problems = []
         positive_ints = (
-            "torch_threads", "obs_size", "n_bot_episodes", "dataset_size",
-            "dataset_episode_steps", "feature_batch_size", "epochs", "n_testing_episodes",
-            "l_testing_episodes", "batch_size", "buffer_capacity", "feature_dim",
+            "torch_threads", "image_size", "n_bot_episodes", "dataset_size",
+            "dataset_episode_steps", "finetune_batch_size", "epochs", "n_testing_episodes",
+            "l_testing_episodes", "batch_size", "replay_capacity", "feature_dim",
         )  # fmt: skip
         for name in positive_ints:
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool) or v < 1:
                 problems.append(f"{name} must be an int >= 1, got {v!r}")
-        for name in ("feature_epochs", "pretrain_steps", "n_gd_update_critic", "n_gd_update_actor"):
+        for name in (
+            "finetune_epochs",
+            "pretrain_steps",
+            "n_gd_update_critic",
+            "n_gd_update_actor",
+        ):
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool) or v < 0:
                 problems.append(f"{name} must be an int >= 0, got {v!r}")
         positive = (
-            "supervised_lr", "actor_lr", "critic_lr", "feature_lr", "supervised_eps", "rho_eps",
+            "supervised_lr", "actor_lr", "critic_lr", "finetune_lr", "supervised_eps", "rho_eps",
             "reward_scale",
         )  # fmt: skip
         for name in positive:
@@ -157,11 +162,13 @@ class RacingConfig:
             v = getattr(self, name)
             if not isinstance(v, int | float) or v < 0:
                 problems.append(f"{name} must be >= 0, got {v!r}")
-        if not isinstance(self.image_size, int) or self.image_size < 15:
-            problems.append(f"image_size must be an int >= 15, got {self.image_size!r}")
-        if self.feature_optimizer not in ("sgd", "adam"):
+        if not isinstance(self.feature_input_size, int) or self.feature_input_size < 15:
             problems.append(
-                f"feature_optimizer must be 'sgd' or 'adam', got {self.feature_optimizer!r}"
+                f"feature_input_size must be an int >= 15, got {self.feature_input_size!r}"
+            )
+        if self.finetune_optimizer not in ("sgd", "adam"):
+            problems.append(
+                f"finetune_optimizer must be 'sgd' or 'adam', got {self.finetune_optimizer!r}"
             )
         for name in ("actor_hidden", "critic_hidden"):
             v = getattr(self, name)
@@ -192,9 +199,9 @@ _PAPER = RacingConfig(
     device="auto",
     dataset_size=3000,
     dataset_steer_noise=0.0,
-    feature_epochs=10,
-    feature_optimizer="sgd",
-    feature_lr=1e-4,
+    finetune_epochs=10,
+    finetune_optimizer="sgd",
+    finetune_lr=1e-4,
     pretrain_steps=10_000,
     epochs=30,
     n_testing_episodes=5,
@@ -211,7 +218,7 @@ _PAPER = RacingConfig(
     critic_hidden=(2005, 2005),
     alpha=0.25,
     batch_size=64,
-    buffer_capacity=500_000,  # 31 test rounds x 15000 steps = 465k rows; 500k x 2017 B = 1.0 GB
+    replay_capacity=500_000,  # 31 test rounds x 15000 steps = 465k rows; 500k x 2017 B = 1.0 GB
 )
 
 # Provisional, see the module docstring: paper networks, scaled-down counts.
@@ -220,13 +227,13 @@ _CPU = RacingConfig(preset="cpu")
 # Provisional: a first look in < 3 minutes; small frames, short episodes, tiny networks.
 _SMOKE = RacingConfig(
     preset="smoke",
-    obs_size=48,
     image_size=48,
+    feature_input_size=48,
     n_bot_episodes=1,
     dataset_size=200,
     dataset_episode_steps=200,
-    feature_epochs=1,
-    feature_batch_size=16,
+    finetune_epochs=1,
+    finetune_batch_size=16,
     pretrain_steps=50,
     epochs=2,
     n_testing_episodes=1,
@@ -234,7 +241,7 @@ _SMOKE = RacingConfig(
     n_gd_update_critic=50,
     n_gd_update_actor=50,
     batch_size=32,
-    buffer_capacity=2000,
+    replay_capacity=2000,
     actor_hidden=(64, 64),
     critic_hidden=(64, 64),
 )

@@ -80,8 +80,8 @@ def test_from_json_rejects_unknown_and_bad():
         {"alpha": -0.1},
         {"actor_hidden": ()},
         {"critic_hidden": (5, 0)},
-        {"image_size": 8},
-        {"feature_optimizer": "rmsprop"},
+        {"feature_input_size": 8},
+        {"finetune_optimizer": "rmsprop"},
         {"reward_scale": 0.0},
         {"dataset_steer_noise": -0.1},
         {"device": "tpu"},
@@ -170,5 +170,5 @@ def test_add_config_arguments_on_own_parser():
 
 def test_paper_supervised_settings():
     p = PRESETS["paper"]
-    assert p.feature_optimizer == "sgd" and p.feature_lr == 1e-4  # Table I supervised lr
+    assert p.finetune_optimizer == "sgd" and p.finetune_lr == 1e-4  # Table I supervised lr
     assert p.dataset_steer_noise == 0.0 and p.reward_scale == 1.0
