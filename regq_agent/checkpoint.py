@@ -63,7 +63,12 @@ def save_checkpoint(state: dict[str, Any], path: str | os.PathLike[str]) -> None
         path: destination file.
     """
     if not isinstance(state, dict):
-        raise TypeError(f"checkpoint state must be a dict, got {type(state).__name__}")
+        hint = (
+            " (arguments swapped? the call is save_checkpoint(state, path))"
+            if (isinstance(state, str | os.PathLike) and isinstance(path, dict))
+            else ""
+        )
+        raise TypeError(f"checkpoint state must be a dict, got {type(state).__name__}{hint}")
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)

@@ -109,3 +109,5 @@ def test_failed_rename_leaves_old_checkpoint(tmp_path, monkeypatch):
 def test_state_must_be_dict(tmp_path):
     with pytest.raises(TypeError, match="dict"):
         save_checkpoint([1, 2], tmp_path / "x.pt")
+    with pytest.raises(TypeError, match="arguments swapped"):
+        save_checkpoint(tmp_path / "x.pt", {"a": 1})
