@@ -969,7 +969,10 @@ def main(argv: list[str] | None = None) -> int:
         return fig6_main(args[1:])
     cfg = parse_config(args)
     result = train(cfg, command=shlex.join(["python", "-m", "regq_agent.ddpg", *args]))
-    if result["finished"]:
+    if not result["finished"]:
+        print(f"stopped at step {result['step']} (--stop-after); last checkpoint at step "
+              f"{result['eval'][-1]['step']}; continue with --resume")
+    else:
         last = result["eval"][-1]
         print(f"done: {result['step']} steps, final eval return {last['eval_return_mean']:.1f}"
               f" +- {last['eval_return_std']:.1f}; {result['sps']:.0f} env steps/s; "
