@@ -1,0 +1,546 @@
+"""Algorithm 1 of the paper on ``RegQRacing-v0``, top to bottom.
+
+Stages, each checkpointed (atomically) into the run folder so that ``--resume`` continues after
+the last finished one:
+
+1. ``baseline``  the bot drives N_TESTING_EPISODES test episodes (Table II);
+2. ``dataset``   the bot drives and its frames + reference actions are recorded;
+3. ``features``  InceptionV1 (+ feature layer + control head) is fine-tuned on single frames with
+                 loss (7), then frozen;
+4. ``pretrain``  the siamese actor is pretrained on the dataset's features with loss (7), momentum
+                 SGD and an exponential moving average of its parameters (soft update 0.1);
+5. epochs        each epoch, greedily and in this order: N_TESTING_EPISODES deterministic test
+                 episodes of L_TESTING_EPISODES steps feeding the replay buffer (epoch 0 measures
+                 the pretrained actor alone), N_GD_UPDATE_CRITIC Adam steps on (6) with the
+                 boundary samples, N_GD_UPDATE_ACTOR Adam steps on (3)-(5). A last round of test
+                 episodes measures the final actor.
+
+The N test episodes of an epoch run in lockstep, so the feature network sees a batch of N frames
+per step (batched inference is several times faster on a CPU than N single frames).
+"""
+
+from __future__ import annotations
+
+import copy
+import csv
+import json
+import math
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+from numpy.typing import NDArray
+from torch import Tensor
+from tqdm import tqdm
+
+import regq_envs  # noqa: F401  (registers RegQRacing-v0)
+from regq_agent.buffer import FeatureReplayBuffer
+from regq_agent.checkpoint import load_checkpoint, save_checkpoint
+from regq_agent.config import RacingConfig, from_dict, to_dict
+from regq_agent.features import FeatureNet
+from regq_agent.losses import (
+    boundary_actions,
+    boundary_loss,
+    critic_td_loss,
+    regularised_actor_loss,
+    rho,
+    supervised_loss,
+    td_target,
+)
+from regq_agent.networks import Actor, Critic
+
+STAGES = ("start", "baseline", "dataset", "features", "pretrain")
+CHECKPOINT = "checkpoint.pt"
+DATASET = "dataset.npz"
+
+
+@dataclass(frozen=True)
+class EpisodeResult:
+    """One test episode's outcome (a row of ``metrics.csv``)."""
+
+    epoch: int
+    episode: int
+    seed: int
+    total_reward: float
+    steps: int
+    recoveries: int
+    laps: int
+
+
+# ----------------------------------------------------------------------------------------------
+# environment glue
+# ----------------------------------------------------------------------------------------------
+def make_env(cfg: RacingConfig, steps: int | None = None, track: str | None = None) -> gym.Env:
+    """The racing env of a run: steering-only control, as in the paper."""
+    return gym.make("RegQRacing-v0", track=track or cfg.track, obs_size=cfg.image_size,
+                    max_episode_steps=steps or cfg.l_testing_episodes)
+
+
+def episode_seed(cfg: RacingConfig, epoch: int, episode: int) -> int:
+    """Seed of test episode ``episode`` of ``epoch`` (epoch -1 is the bot's baseline)."""
+    return cfg.seed * 100_000 + (epoch + 1) * 100 + episode
+
+
+def run_bot_episodes(cfg: RacingConfig) -> list[EpisodeResult]:
+    """Table II: the bot drives the run's test-episode protocol."""
+    env = make_env(cfg)
+    results = []
+    for k in tqdm(range(cfg.n_bot_episodes), desc="bot baseline", unit="episode"):
+        seed = episode_seed(cfg, -1, k)
+        _, info = env.reset(seed=seed)
+        total, steps, done = 0.0, 0, False
+        while not done:
+            _, reward, terminated, truncated, info = env.step(info["reference_action"])
+            total += float(reward)
+            steps += 1
+            done = terminated or truncated
+        results.append(EpisodeResult(-1, k, seed, total, steps, info["recoveries"], info["lap"]))
+    return results
+
+
+def collect_dataset(cfg: RacingConfig) -> dict[str, NDArray[Any]]:
+    """Drive with the bot (plus steering noise) and record frames and reference actions.
+
+    The executed steering is the bot's plus Gaussian noise of ``dataset_steer_noise`` (so the
+    dataset shows the bot's corrections from off-line states); the label is always the bot's
+    action in the recorded state.
+
+    Returns:
+        ``frames`` (N, H, W, 3) uint8, ``labels`` (N, d) float32, ``is_first`` (N,) bool.
+    """
+    env = make_env(cfg, steps=cfg.dataset_episode_steps)
+    rng = np.random.default_rng(cfg.seed + 7)
+    n = cfg.dataset_size
+    frames = np.empty((n, *env.observation_space.shape), dtype=np.uint8)
+    labels = np.empty((n, *env.action_space.shape), dtype=np.float32)
+    is_first = np.zeros(n, dtype=bool)
+    obs, info = env.reset(seed=cfg.seed + 10_000)
+    is_first[0] = True
+    for t in tqdm(range(n), desc="dataset", unit="step"):
+        frames[t] = obs
+        labels[t] = info["reference_action"]
+        noise = rng.normal(0.0, cfg.dataset_steer_noise, size=labels[t].shape)
+        action = np.clip(labels[t] + noise, -1.0, 1.0).astype(np.float32)
+        obs, _, terminated, truncated, info = env.step(action)
+        if (terminated or truncated) and t + 1 < n:
+            obs, info = env.reset(seed=cfg.seed + 10_001 + t)
+            is_first[t + 1] = True
+    return {"frames": frames, "labels": labels, "is_first": is_first}
+
+
+def previous_index(is_first: NDArray[np.bool_]) -> NDArray[np.int64]:
+    """Index of each step's previous frame: itself at an episode start, else the step before."""
+    idx = np.arange(len(is_first))
+    return np.where(is_first, idx, idx - 1)
+
+
+# ----------------------------------------------------------------------------------------------
+# stage 3: feature network fine-tuning on single frames
+# ----------------------------------------------------------------------------------------------
+def finetune_features(
+    cfg: RacingConfig, net: FeatureNet, data: dict[str, NDArray[Any]], gen: torch.Generator
+) -> dict[str, float]:
+    """Fit ``net(frame) -> reference action`` with loss (7); 10% of frames held out."""
+    frames, labels = data["frames"], torch.from_numpy(data["labels"])
+    n = len(frames)
+    perm = torch.randperm(n, generator=gen).numpy()
+    n_val = max(1, n // 10)
+    val, train = perm[:n_val], perm[n_val:]
+    if cfg.finetune_optimizer == "adam":
+        opt: torch.optim.Optimizer = torch.optim.Adam(net.parameters(), lr=cfg.finetune_lr)
+    else:
+        opt = torch.optim.SGD(net.parameters(), lr=cfg.finetune_lr, momentum=0.9)
+
+    def val_loss() -> float:
+        net.eval()
+        with torch.no_grad():
+            preds = [net(frames[val[i:i + 64]]) for i in range(0, len(val), 64)]
+        net.train()
+        return float(supervised_loss(torch.cat(preds), labels[val]))
+
+    first_val = val_loss()
+    net.train()
+    steps = cfg.finetune_epochs * max(1, len(train) // cfg.finetune_batch_size)
+    bar = tqdm(range(steps), desc="feature fine-tune", unit="batch")
+    for _ in bar:
+        batch = train[torch.randint(len(train), (cfg.finetune_batch_size,), generator=gen).numpy()]
+        loss = supervised_loss(net(frames[batch]), labels[batch], cfg.supervised_eps)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        bar.set_postfix(loss=f"{loss.item():.3f}")
+    return {"val_loss_before": first_val, "val_loss_after": val_loss()}
+
+
+def compute_features(net: FeatureNet, frames: NDArray[np.uint8], batch: int = 32) -> Tensor:
+    """Frozen features of many frames, (N, F) float32."""
+    chunks = [net.features(frames[i:i + batch]) for i in
+              tqdm(range(0, len(frames), batch), desc="features", unit="batch", leave=False)]
+    return torch.cat(chunks)
+
+
+# ----------------------------------------------------------------------------------------------
+# stage 4: supervised actor pretraining
+# ----------------------------------------------------------------------------------------------
+def pretrain_actor(
+    cfg: RacingConfig, actor: Actor, feats: Tensor, data: dict[str, NDArray[Any]],
+    gen: torch.Generator,
+) -> dict[str, float]:
+    """Loss (7) with momentum SGD; the actor ends as the moving average of its parameters."""
+    labels = torch.from_numpy(data["labels"])
+    prev = torch.from_numpy(previous_index(data["is_first"]))
+    opt = torch.optim.SGD(actor.parameters(), lr=cfg.supervised_lr,
+                          momentum=cfg.supervised_momentum)
+    ema = copy.deepcopy(actor)
+    n = len(labels)
+    losses = []
+    bar = tqdm(range(cfg.pretrain_steps), desc="actor pretraining", unit="step")
+    for _ in bar:
+        idx = torch.randint(n, (cfg.batch_size,), generator=gen)
+        loss = supervised_loss(actor(feats[idx], feats[prev[idx]]), labels[idx],
+                               cfg.supervised_eps)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        # ---- parameter smoothing (Sec. III-A): ema <- (1 - tau) ema + tau theta
+        with torch.no_grad():
+            for p_ema, p in zip(ema.parameters(), actor.parameters(), strict=True):
+                p_ema.lerp_(p, cfg.soft_update)
+        losses.append(loss.item())
+        bar.set_postfix(loss=f"{loss.item():.3f}")
+    actor.load_state_dict(ema.state_dict())
+    with torch.no_grad():
+        final = float(supervised_loss(actor(feats, feats[prev]), labels))
+    return {"loss_first": losses[0] if losses else math.nan, "loss_final_ema": final}
+
+
+# ----------------------------------------------------------------------------------------------
+# stage 5: greedy actor-critic epochs
+# ----------------------------------------------------------------------------------------------
+def run_test_episodes(
+    cfg: RacingConfig, envs: list[gym.Env], net: FeatureNet, actor: Actor,
+    buffer: FeatureReplayBuffer | None, epoch: int,
+) -> list[EpisodeResult]:
+    """N deterministic episodes in lockstep; each is stored in the buffer as it ends."""
+    n, steps = len(envs), cfg.l_testing_episodes
+    seeds = [episode_seed(cfg, epoch, k) for k in range(n)]
+    first = [env.reset(seed=s) for env, s in zip(envs, seeds, strict=True)]
+    obs = np.stack([o for o, _ in first])
+    refs = np.stack([i["reference_action"] for _, i in first])
+    feats = net.features(obs)
+    prev_feats = feats
+    d = envs[0].action_space.shape[0]
+    all_feats = torch.empty((steps + 1, n, feats.shape[1]), dtype=torch.float16)
+    all_feats[0] = feats
+    actions = np.empty((steps, n, d), dtype=np.float32)
+    ref_actions = np.empty((steps, n, d), dtype=np.float32)
+    rewards = np.zeros((steps, n), dtype=np.float32)
+    infos: list[dict[str, Any]] = [{} for _ in range(n)]
+    actor.eval()
+    for t in tqdm(range(steps), desc=f"epoch {epoch} test episodes", unit="step", leave=False):
+        with torch.no_grad():
+            a = actor(feats, prev_feats).numpy()
+        actions[t], ref_actions[t] = a, refs
+        for k, env in enumerate(envs):
+            o, r, _, _, infos[k] = env.step(a[k])
+            obs[k] = o
+            rewards[t, k] = r
+            refs[k] = infos[k]["reference_action"]
+        prev_feats, feats = feats, net.features(obs)
+        all_feats[t + 1] = feats
+    actor.train()
+    results = []
+    for k in range(n):
+        if buffer is not None:
+            buffer.add_episode(all_feats[:, k], actions[:, k], ref_actions[:, k], rewards[:, k])
+        results.append(EpisodeResult(epoch, k, seeds[k], float(rewards[:, k].sum(dtype=np.float64)),
+                                     steps, infos[k]["recoveries"], infos[k]["lap"]))
+    return results
+
+
+def update_critic(
+    cfg: RacingConfig, critic: Critic, actor: Actor, buffer: FeatureReplayBuffer,
+    opt: torch.optim.Optimizer, gen: torch.Generator,
+) -> float:
+    """N_GD_UPDATE_CRITIC Adam steps on (6) plus Q(x, t1) = Q(x, t2) = 0; mean loss."""
+    total = 0.0
+    for _ in tqdm(range(cfg.n_gd_update_critic), desc="critic updates", unit="step", leave=False):
+        b = buffer.sample(cfg.batch_size, gen)
+        # ---- TD target r + gamma Q(x', pi(x')), with the next state's previous action = c_i
+        with torch.no_grad():
+            next_action = actor(b.next_feat, b.next_prev_feat)
+            q_next = critic(b.next_feat, b.next_prev_feat, next_action, b.next_prev_action)
+            target = td_target(b.reward * cfg.reward_scale, q_next, cfg.gamma, b.terminated)
+        if cfg.boundary_augmentation:
+            # ---- one forward pass for the real and the two boundary samples Q(x, t1), Q(x, t2)
+            low, high = boundary_actions(b.action)
+            q_all = critic(b.feat.repeat(3, 1), b.prev_feat.repeat(3, 1),
+                           torch.cat([b.action, low, high]), b.prev_action.repeat(3, 1))
+            q, q_low, q_high = q_all.chunk(3)
+            loss = critic_td_loss(q, target) + boundary_loss(q_low, q_high)
+        else:
+            q = critic(b.feat, b.prev_feat, b.action, b.prev_action)
+            loss = critic_td_loss(q, target)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        total += loss.item()
+    return total / max(1, cfg.n_gd_update_critic)
+
+
+def update_actor(
+    cfg: RacingConfig, actor: Actor, critic: Critic, buffer: FeatureReplayBuffer,
+    opt: torch.optim.Optimizer, gen: torch.Generator,
+) -> dict[str, float]:
+    """N_GD_UPDATE_ACTOR Adam steps maximising (3): Q(x, pi) - alpha Q(x, ref) rho(pi, ref)."""
+    critic.requires_grad_(False)
+    q_sum = reg_sum = 0.0
+    for _ in tqdm(range(cfg.n_gd_update_actor), desc="actor updates", unit="step", leave=False):
+        b = buffer.sample(cfg.batch_size, gen)
+        pi = actor(b.feat, b.prev_feat)
+        q_pi = critic(b.feat, b.prev_feat, pi, b.prev_action)
+        with torch.no_grad():
+            q_ref = critic(b.feat, b.prev_feat, b.ref_action, b.prev_action)  # w(x), a constant
+        rho_value = rho(pi, b.ref_action, cfg.rho_eps)
+        loss = regularised_actor_loss(q_pi, q_ref, rho_value, cfg.alpha)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        q_sum += q_pi.mean().item()
+        reg_sum += (q_ref * rho_value).mean().item()
+    critic.requires_grad_(True)
+    n = max(1, cfg.n_gd_update_actor)
+    return {"actor_q": q_sum / n, "reg": reg_sum / n}
+
+
+# ----------------------------------------------------------------------------------------------
+# results: metrics.csv, summary.json, the Fig. 3 plot
+# ----------------------------------------------------------------------------------------------
+def summarise(cfg: RacingConfig, bot: list[EpisodeResult], tests: list[EpisodeResult],
+              timings: dict[str, float]) -> dict[str, Any]:
+    """Table III columns from the test episodes, as percentages of the bot's mean return."""
+    bot_returns = np.array([r.total_reward for r in bot])
+    by_epoch: dict[int, list[float]] = {}
+    for r in tests:
+        by_epoch.setdefault(r.epoch, []).append(r.total_reward)
+    summary: dict[str, Any] = {
+        "preset": cfg.preset, "alpha": cfg.alpha, "seed": cfg.seed, "track": cfg.track,
+        "bot_mean_return": float(bot_returns.mean()) if len(bot) else None,
+        "bot_max_return": float(bot_returns.max()) if len(bot) else None,
+        "epochs_tested": len(by_epoch),
+        "samples": sum(r.steps for r in tests),
+        "timings_s": {k: round(v, 1) for k, v in timings.items()},
+    }
+    if by_epoch and len(bot):
+        best = max(tests, key=lambda r: r.total_reward)
+        means = {e: float(np.mean(v)) for e, v in by_epoch.items()}
+        best_mean_epoch = max(means, key=lambda e: means[e])
+        ref = summary["bot_mean_return"]
+        summary.update({
+            "max_R": best.total_reward, "epoch_max_R": best.epoch,
+            "pct_max_R": 100.0 * best.total_reward / ref,
+            "max_mean_R": means[best_mean_epoch], "epoch_max_mean_R": best_mean_epoch,
+            "pct_max_mean_R": 100.0 * means[best_mean_epoch] / ref,
+            "pretrained_mean_R": means.get(0), "final_mean_R": means[max(means)],
+            "pct_pretrained_mean_R": 100.0 * means[0] / ref if 0 in means else None,
+            "pct_final_mean_R": 100.0 * means[max(means)] / ref,
+        })
+    return summary
+
+
+def write_results(out: Path, cfg: RacingConfig, bot: list[EpisodeResult],
+                  tests: list[EpisodeResult], timings: dict[str, float]) -> dict[str, Any]:
+    """Write metrics.csv, summary.json and fig3.png (each replaced atomically)."""
+    rows = [asdict(r) for r in bot + tests]
+    tmp = out / "metrics.csv.tmp"
+    with tmp.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(asdict(EpisodeResult(0, 0, 0, 0, 0, 0, 0))))
+        writer.writeheader()
+        writer.writerows(rows)
+    tmp.replace(out / "metrics.csv")
+    summary = summarise(cfg, bot, tests, timings)
+    tmp = out / "summary.json.tmp"
+    tmp.write_text(json.dumps(summary, indent=2) + "\n")
+    tmp.replace(out / "summary.json")
+    if tests:
+        from regq_agent.plots import plot_epochs
+
+        plot_epochs(out / "fig3.png", {f"alpha={cfg.alpha:g}": tests}, bot,
+                    title=f"RegQRacing-v0 ({cfg.track}), preset {cfg.preset}, seed {cfg.seed}")
+    return summary
+
+
+# ----------------------------------------------------------------------------------------------
+# the whole run
+# ----------------------------------------------------------------------------------------------
+def train(cfg: RacingConfig, out: Path, resume: bool = False,
+          init_from: Path | None = None) -> dict[str, Any]:
+    """Run Algorithm 1 into ``out``; returns the summary.
+
+    Args:
+        cfg: the configuration (saved as ``config.json``).
+        out: the run folder.
+        resume: continue from ``out/checkpoint.pt`` (an error if the config differs).
+        init_from: a run folder whose ``pretrain`` checkpoint is reused (the alpha sweep shares
+            baseline, dataset, features and pretraining; its config must match but for alpha
+            and the epoch loop).
+    """
+    torch.set_num_threads(cfg.torch_threads)
+    torch.set_flush_denormal(True)  # tiny activations of a fresh CNN are slow on x86 otherwise
+    torch.manual_seed(cfg.seed)
+    out.mkdir(parents=True, exist_ok=True)
+    ckpt_path = out / CHECKPOINT
+    if ckpt_path.exists() and not resume:
+        raise FileExistsError(f"{out} already holds a run; pass --resume to continue it, or "
+                              f"choose another --out")
+    (out / "config.json").write_text(json.dumps(to_dict(cfg), indent=2) + "\n")
+
+    net = FeatureNet(1, input_size=cfg.feature_input_size,
+                     feature_dim=cfg.feature_dim)
+    actor = Actor(cfg.feature_dim, 1, cfg.actor_hidden)
+    critic = Critic(cfg.feature_dim, 1, cfg.critic_hidden)
+    critic_opt = torch.optim.Adam(critic.parameters(), lr=cfg.critic_lr, fused=True)
+    actor_opt = torch.optim.Adam(actor.parameters(), lr=cfg.actor_lr, fused=True)
+    buffer = FeatureReplayBuffer(cfg.replay_capacity, cfg.feature_dim, 1)
+    gen = torch.Generator().manual_seed(cfg.seed)
+    state: dict[str, Any] = {"stage": "start", "epoch": 0, "bot": [], "tests": [],
+                             "timings": {}, "stage_info": {}}
+
+    source = ckpt_path if (resume and ckpt_path.exists()) else None
+    if source is None and init_from is not None:
+        source = Path(init_from) / CHECKPOINT
+    if source is not None:
+        ck = load_checkpoint(source)
+        check_compatible(cfg, from_dict(ck["config"]), source,
+                         same_run=source == ckpt_path)
+        state = ck["state"]
+        net.load_state_dict(ck["featnet"])
+        if state["stage"] == "epochs" or STAGES.index(state["stage"]) >= STAGES.index("features"):
+            net.freeze()
+        actor.load_state_dict(ck["actor"])
+        if source == ckpt_path:
+            critic.load_state_dict(ck["critic"])
+            critic_opt.load_state_dict(ck["critic_opt"])
+            actor_opt.load_state_dict(ck["actor_opt"])
+            buffer.load_state_dict(ck["buffer"])
+            gen.set_state(ck["gen"])
+        else:  # a fresh run from another run's pretrained actor
+            if state["stage"] != "pretrain":
+                raise ValueError(f"{source} is at stage {state['stage']!r}; --init-from needs a "
+                                 "run that stopped right after pretraining")
+            state = {**state, "epoch": 0, "tests": [], "tested_epoch": None, "log": []}
+
+    def checkpoint(stage: str) -> None:
+        state["stage"] = stage
+        save_checkpoint({
+            "config": to_dict(cfg), "state": state, "featnet": net.state_dict(),
+            "actor": actor.state_dict(), "critic": critic.state_dict(),
+            "critic_opt": critic_opt.state_dict(), "actor_opt": actor_opt.state_dict(),
+            "buffer": buffer.state_dict(), "gen": gen.get_state(),
+        }, ckpt_path)
+
+    def done(stage: str) -> bool:
+        current = state["stage"]
+        return current == "epochs" or STAGES.index(current) >= STAGES.index(stage)
+
+    # ---- 1. the bot's baseline (Table II)
+    if not done("baseline"):
+        t0 = time.perf_counter()
+        state["bot"] = [asdict(r) for r in run_bot_episodes(cfg)]
+        state["timings"]["baseline"] = time.perf_counter() - t0
+        checkpoint("baseline")
+
+    # ---- 2. the supervised dataset
+    data: dict[str, NDArray[Any]] | None = None
+    if not done("features"):
+        dataset_file = out / DATASET
+        if done("dataset") and dataset_file.exists():
+            with np.load(dataset_file) as z:
+                data = {k: z[k] for k in z.files}
+        else:
+            t0 = time.perf_counter()
+            data = collect_dataset(cfg)
+            tmp = out / (DATASET + ".tmp.npz")
+            np.savez(tmp, **data)
+            tmp.replace(dataset_file)
+            state["timings"]["dataset"] = time.perf_counter() - t0
+            checkpoint("dataset")
+
+    # ---- 3. feature fine-tuning, then the backbone is frozen
+    if not done("features"):
+        assert data is not None
+        t0 = time.perf_counter()
+        if cfg.backbone_weights:
+            net.load_backbone_weights(cfg.backbone_weights)
+        state["stage_info"]["features"] = finetune_features(cfg, net, data, gen)
+        net.freeze()
+        state["timings"]["features"] = time.perf_counter() - t0
+        checkpoint("features")
+
+    # ---- 4. supervised actor pretraining on frozen features
+    if not done("pretrain"):
+        if data is None:
+            with np.load(out / DATASET) as z:
+                data = {k: z[k] for k in z.files}
+        t0 = time.perf_counter()
+        feats = compute_features(net, data["frames"])
+        state["stage_info"]["pretrain"] = pretrain_actor(cfg, actor, feats, data, gen)
+        state["timings"]["pretrain"] = time.perf_counter() - t0
+        checkpoint("pretrain")
+        if cfg.stop_after_pretrain:
+            return write_results(out, cfg, _rows(state["bot"]), [], state["timings"])
+
+    # ---- 5. greedy epochs: test episodes -> critic updates -> actor updates
+    envs = [make_env(cfg) for _ in range(cfg.n_testing_episodes)]
+    bot = _rows(state["bot"])
+    log = state.setdefault("log", [])
+    for epoch in range(state["epoch"], cfg.epochs + 1):
+        t0 = time.perf_counter()
+        if state.get("tested_epoch") != epoch:
+            tests = run_test_episodes(cfg, envs, net, actor, buffer, epoch)
+            state["tests"].extend(asdict(r) for r in tests)
+            state["tested_epoch"] = epoch
+            state["timings"]["epochs"] = state["timings"].get("epochs", 0.0) + (
+                time.perf_counter() - t0)
+            checkpoint("epochs")  # the episodes are in the buffer: a kill now loses nothing
+            write_results(out, cfg, bot, _rows(state["tests"]), state["timings"])
+        tests = [r for r in _rows(state["tests"]) if r.epoch == epoch]
+        t_test = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        entry: dict[str, Any] = {"epoch": epoch, "test_s": t_test,
+                                 "mean_reward": float(np.mean([r.total_reward for r in tests]))}
+        if epoch < cfg.epochs:  # the last round only measures the final actor
+            t1 = time.perf_counter()
+            entry["critic_loss"] = update_critic(cfg, critic, actor, buffer, critic_opt, gen)
+            t2 = time.perf_counter()
+            entry.update(update_actor(cfg, actor, critic, buffer, actor_opt, gen))
+            entry.update(critic_s=t2 - t1, actor_s=time.perf_counter() - t2)
+        log.append(entry)
+        state["timings"]["epochs"] = state["timings"].get("epochs", 0.0) + (
+            time.perf_counter() - t0)
+        state["epoch"] = epoch + 1
+        checkpoint("epochs")
+        summary = write_results(out, cfg, bot, _rows(state["tests"]), state["timings"])
+        tqdm.write(f"epoch {epoch}: mean test reward {entry['mean_reward']:.0f} "
+                   f"({100 * entry['mean_reward'] / summary['bot_mean_return']:.1f}% of the bot)")
+    return write_results(out, cfg, bot, _rows(state["tests"]), state["timings"])
+
+
+def _rows(rows: list[dict[str, Any]]) -> list[EpisodeResult]:
+    return [EpisodeResult(**r) for r in rows]
+
+
+def check_compatible(cfg: RacingConfig, other: RacingConfig, source: Path, same_run: bool) -> None:
+    """Refuse to resume (or initialise) from a checkpoint made with another configuration."""
+    mine, theirs = to_dict(cfg), to_dict(other)
+    free = {"epochs", "stop_after_pretrain", "torch_threads"}
+    if not same_run:
+        free |= {"alpha", "n_gd_update_critic", "n_gd_update_actor", "actor_lr", "critic_lr"}
+    diff = sorted(k for k in mine if k not in free and mine[k] != theirs.get(k))
+    if diff:
+        raise ValueError(f"checkpoint {source} was made with another configuration "
+                         f"(differs in {', '.join(diff)})")

@@ -1,0 +1,82 @@
+"""The regq command line.
+
+    python -m regq_agent.run                          # the racing pipeline, cpu preset, defaults
+    python -m regq_agent.run racing --preset smoke --alpha 0.25 --seed 1 --out runs/x
+    python -m regq_agent.run racing --out runs/x --resume
+    python -m regq_agent.run evaluate --run runs/x --track technical --video videos/x.mp4
+    python -m regq_agent.run mujoco --env HalfCheetah-v5 --alpha 0.1 --steps 20000 --out runs/m
+    python -m regq_agent.run mujoco --help
+
+``racing`` runs Algorithm 1 end to end (bot baseline, dataset, feature fine-tuning, actor
+pretraining, regularised epochs) into a run folder holding ``config.json``, ``metrics.csv``,
+``summary.json``, ``fig3.png`` and ``checkpoint.pt``. Every field of the racing config is a
+flag (``racing --help`` lists them with their meaning); ``--preset`` picks the starting values.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from regq_agent.config import build_parser, config_from_args
+
+COMMANDS = ("racing", "evaluate", "mujoco")
+
+
+def racing_parser(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", type=Path, default=None,
+                        help="run folder (default: runs/<preset>-alpha<alpha>-seed<seed>)")
+    parser.add_argument("--resume", action="store_true",
+                        help="continue the run in --out from its last checkpoint")
+    parser.add_argument("--init-from", type=Path, default=None,
+                        help="start the epochs from another run's pretrained actor")
+    build_parser(parser)
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] not in (*COMMANDS, "-h", "--help"):
+        argv = ["racing", *argv]
+    if argv[0] == "mujoco":
+        from regq_agent.ddpg import main as ddpg_main
+
+        return ddpg_main(argv[1:])
+
+    parser = argparse.ArgumentParser(prog="python -m regq_agent.run",
+                                     description=__doc__.splitlines()[0],
+                                     formatter_class=argparse.RawDescriptionHelpFormatter,
+                                     epilog=__doc__.split("\n\n", 1)[1])
+    sub = parser.add_subparsers(dest="command", required=True)
+    racing_parser(sub.add_parser("racing", help="Algorithm 1 on RegQRacing-v0"))
+    ev = sub.add_parser("evaluate", help="drive a run's actor on a track, write a video")
+    ev.add_argument("--run", type=Path, required=True, help="a run folder of `racing`")
+    ev.add_argument("--track", default=None, help="default: the run's track")
+    ev.add_argument("--episodes", type=int, default=1)
+    ev.add_argument("--steps", type=int, default=None, help="default: the run's episode length")
+    ev.add_argument("--seed", type=int, default=0)
+    ev.add_argument("--video", type=Path, default=None, help="MP4 of the first episode")
+    sub.add_parser("mujoco", help="regularised DDPG on a MuJoCo task (see `mujoco --help`)")
+    args = parser.parse_args(argv)
+
+    if args.command == "evaluate":
+        from regq_agent.evaluate import evaluate
+
+        evaluate(args.run, args.track, args.episodes, args.steps, args.seed, args.video)
+        return 0
+
+    from regq_agent.greedy import train
+
+    cfg = config_from_args(args)
+    out = args.out or Path("runs") / f"{cfg.preset}-alpha{cfg.alpha:g}-seed{cfg.seed}"
+    summary = train(cfg, out, resume=args.resume, init_from=args.init_from)
+    if "pct_max_R" in summary:
+        print(f"{out}: best episode {summary['max_R']:.0f} = {summary['pct_max_R']:.1f}% of the "
+              f"bot; best epoch mean {summary['pct_max_mean_R']:.1f}%; pretrained actor "
+              f"{summary['pct_pretrained_mean_R']:.1f}%, final {summary['pct_final_mean_R']:.1f}%")
+    print(f"results in {out}/ (summary.json, metrics.csv, fig3.png, checkpoint.pt)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

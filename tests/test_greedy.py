@@ -1,0 +1,120 @@
+"""Algorithm 1 end to end on a tiny configuration: stages, results files, resume, CLI."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from regq_agent import greedy
+from regq_agent.checkpoint import CheckpointError
+from regq_agent.config import PRESETS
+from regq_agent.greedy import CHECKPOINT, previous_index, train
+from regq_agent.run import main
+
+TINY = PRESETS["smoke"].replace(
+    image_size=32, feature_input_size=32, feature_dim=16, n_bot_episodes=1, dataset_size=48,
+    dataset_episode_steps=30, finetune_epochs=1, finetune_batch_size=8, pretrain_steps=5,
+    epochs=2, n_testing_episodes=2, l_testing_episodes=15, n_gd_update_critic=4,
+    n_gd_update_actor=4, batch_size=8, replay_capacity=400, actor_hidden=(16,),
+    critic_hidden=(16,), torch_threads=1,
+)
+
+
+def read_metrics(run):
+    with (run / "metrics.csv").open() as f:
+        return list(csv.DictReader(f))
+
+
+def test_tiny_pipeline_writes_every_result(tmp_path):
+    summary = train(TINY, tmp_path / "run")
+    run = tmp_path / "run"
+    for name in ("config.json", "metrics.csv", "summary.json", "fig3.png", CHECKPOINT):
+        assert (run / name).exists(), name
+    rows = read_metrics(run)
+    # 1 bot episode + (epochs + 1) test rounds x 2 episodes
+    assert len(rows) == 1 + 3 * 2
+    assert [int(r["epoch"]) for r in rows] == [-1, 0, 0, 1, 1, 2, 2]
+    assert all(int(r["steps"]) == 15 for r in rows[1:])
+    saved = json.loads((run / "summary.json").read_text())
+    for key in ("bot_mean_return", "bot_max_return", "max_R", "max_mean_R", "pct_max_R",
+                "pct_max_mean_R"):
+        assert key in saved and saved[key] == summary[key]
+    best = max(float(r["total_reward"]) for r in rows[1:])
+    assert saved["max_R"] == pytest.approx(best)
+    assert saved["pct_max_R"] == pytest.approx(100 * best / saved["bot_mean_return"])
+    assert saved["samples"] == 3 * 2 * 15
+    assert json.loads((run / "config.json").read_text())["epochs"] == 2
+
+
+def test_killed_run_resumes_to_the_same_results(tmp_path, monkeypatch):
+    full = tmp_path / "full"
+    train(TINY, full)
+    calls = {"n": 0}
+    real = greedy.update_critic
+
+    def dying(*args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] == 2:  # die inside epoch 1, after epoch 0 was checkpointed
+            raise KeyboardInterrupt
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(greedy, "update_critic", dying)
+    broken = tmp_path / "broken"
+    with pytest.raises(KeyboardInterrupt):
+        train(TINY, broken)
+    assert len(read_metrics(broken)) == 1 + 2 * 2  # bot + epochs 0, 1 tested
+    monkeypatch.setattr(greedy, "update_critic", real)
+    with pytest.raises(FileExistsError, match="--resume"):
+        train(TINY, broken)
+    train(TINY, broken, resume=True)
+    a, b = read_metrics(full), read_metrics(broken)
+    assert [r["epoch"] for r in a] == [r["epoch"] for r in b]
+    assert len(a) == len(b)
+
+
+def test_corrupt_checkpoint_and_changed_config_are_refused(tmp_path):
+    run = tmp_path / "run"
+    train(TINY.replace(epochs=1), run)
+    with pytest.raises(ValueError, match="differs in gamma"):
+        train(TINY.replace(epochs=1, gamma=0.5), run, resume=True)
+    (run / CHECKPOINT).write_bytes(b"not a checkpoint")
+    with pytest.raises(CheckpointError, match=str(run / CHECKPOINT)):
+        train(TINY, run, resume=True)
+
+
+def test_init_from_shares_the_pretrained_actor(tmp_path):
+    base = tmp_path / "base"
+    train(TINY.replace(stop_after_pretrain=True), base)
+    other = tmp_path / "alpha0"
+    train(TINY.replace(alpha=0.0, epochs=1), other, init_from=base)
+    a = torch.load(base / CHECKPOINT, weights_only=True)
+    b = torch.load(other / CHECKPOINT, weights_only=True)
+    torch.testing.assert_close(a["featnet"], b["featnet"])
+    rows = read_metrics(other)
+    assert [int(r["epoch"]) for r in rows] == [-1, 0, 0, 1, 1]
+
+
+def test_previous_index():
+    first = np.array([True, False, False, True, False])
+    np.testing.assert_array_equal(previous_index(first), [0, 0, 1, 3, 3])
+
+
+def test_cli_smoke_and_evaluate(tmp_path, capsys):
+    out = tmp_path / "cli"
+    args = ["--preset", "smoke", "--out", str(out), "--image-size", "32",
+            "--feature-input-size", "32", "--feature-dim", "16", "--dataset-size", "40",
+            "--l-testing-episodes", "12", "--epochs", "1", "--n-gd-update-critic", "3",
+            "--n-gd-update-actor", "3", "--pretrain-steps", "3", "--actor-hidden", "8",
+            "--critic-hidden", "8", "--alpha", "0.1", "--seed", "3"]
+    assert main(args) == 0
+    assert "of the bot" in capsys.readouterr().out
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["alpha"] == 0.1 and cfg["seed"] == 3 and cfg["preset"] == "smoke"
+    video = tmp_path / "drive.mp4"
+    assert main(["evaluate", "--run", str(out), "--track", "technical", "--steps", "10",
+                 "--video", str(video)]) == 0
+    assert video.stat().st_size > 0
