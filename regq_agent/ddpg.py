@@ -351,9 +351,8 @@ def actor_snapshot(actor: MLPActor, rms: RunningMeanStd | None, obs_clip: float,
                    low: np.ndarray, high: np.ndarray) -> Any:
     """The actor (with its observation normaliser) as a numpy ``regq_envs`` reference actor.
 
-    Acting one observation at a time is ~3x cheaper in numpy than through torch modules, so the
-    rollout and the evaluations run on snapshots; the same object is what
-    :func:`export_reference` saves.
+    This is what :func:`export_reference` saves; :class:`LiveActor` computes the same function
+    without copying the weights.
     """
     from regq_envs.references import MLPReference
 
@@ -371,6 +370,51 @@ def actor_snapshot(actor: MLPActor, rms: RunningMeanStd | None, obs_clip: float,
         layer_norm_eps=norms[0].eps if norms else 1e-5,
         activation="relu", obs_mean=mean, obs_std=std, obs_clip=obs_clip,
         action_low=low, action_high=high)
+
+
+class LiveActor:
+    """Numpy forward pass over *views* of a torch ``MLPActor``'s parameters (no copies).
+
+    The optimiser and the parameter-noise perturbation write the torch parameters in place, so
+    this object always acts with the current weights and never needs refreshing: acting one
+    observation at a time costs a few numpy calls instead of a dozen torch dispatches.
+
+    Args:
+        actor: the torch actor (CPU, float32).
+        obs_mean, obs_std: float32 normaliser arrays, updated in place by the caller.
+        obs_clip: normalised observations are clipped to +-this.
+        low, high: action bounds (env units).
+    """
+
+    def __init__(self, actor: MLPActor, obs_mean: np.ndarray, obs_std: np.ndarray,
+                 obs_clip: float, low: np.ndarray, high: np.ndarray) -> None:
+        mods = list(actor.net)
+        self.layers: list[tuple[np.ndarray, np.ndarray, Any]] = []
+        for i, m in enumerate(mods):
+            if isinstance(m, nn.Linear):
+                norm = mods[i + 1] if i + 1 < len(mods) and isinstance(mods[i + 1],
+                                                                       nn.LayerNorm) else None
+                self.layers.append((m.weight.detach().numpy().T, m.bias.detach().numpy(), norm))
+        self.obs_mean, self.obs_std, self.obs_clip = obs_mean, obs_std, obs_clip
+        self.mid, self.half = (high + low) / 2, (high - low) / 2
+
+    def normalised_action(self, obs: np.ndarray) -> np.ndarray:
+        """Actor output in ``[-1, 1]`` for one observation ``(O,)`` (or a batch ``(B, O)``)."""
+        z = np.clip((obs - self.obs_mean) / self.obs_std, -self.obs_clip, self.obs_clip)
+        last = len(self.layers) - 1
+        for i, (w, b, norm) in enumerate(self.layers):
+            z = z @ w + b
+            if i < last:
+                if norm is not None:
+                    z = (z - z.mean(-1, keepdims=True)) / np.sqrt(
+                        z.var(-1, keepdims=True) + norm.eps) * norm.weight.detach().numpy() \
+                        + norm.bias.detach().numpy()
+                z = np.maximum(z, 0.0)
+        return np.tanh(z)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        """Action in env units."""
+        return self.mid + self.normalised_action(np.asarray(obs, dtype=np.float32)) * self.half
 
 
 def evaluate_policy(env: gym.Env[Any, Any], policy: Any, episodes: int, seed: int) -> np.ndarray:
@@ -507,14 +551,21 @@ def train(cfg: DDPGConfig, command: str | None = None) -> dict[str, Any]:
     replay = TransitionBuffer(cfg.buffer_size, obs_dim, act_dim)
     rms = RunningMeanStd(obs_dim)
     clip = cfg.obs_clip if cfg.normalize_observations else float("inf")
-    obs_mean_t, obs_std_t = torch.zeros(obs_dim), torch.ones(obs_dim)
+    obs_mean = np.zeros(obs_dim, np.float32)  # float32 copies of rms, updated in place and
+    obs_std = np.ones(obs_dim, np.float32)  # shared by numpy (acting) and torch (training)
+    obs_mean_t, obs_std_t = torch.from_numpy(obs_mean), torch.from_numpy(obs_std)
 
     def normalise(x: Tensor) -> Tensor:
         return ((x - obs_mean_t) / obs_std_t).clamp_(-clip, clip)
 
-    def snapshot(net: MLPActor) -> Any:
-        return actor_snapshot(net, rms if cfg.normalize_observations else None, cfg.obs_clip,
-                              low, high)
+    def sync_normaliser() -> None:
+        if cfg.normalize_observations:
+            obs_mean[:] = rms.mean
+            obs_std[:] = rms.std
+
+    # numpy views of the torch actors, for acting in the env (see LiveActor)
+    live_actor = LiveActor(actor, obs_mean, obs_std, clip, low, high)
+    live_behaviour = LiveActor(behaviour, obs_mean, obs_std, clip, low, high)
 
     # ---- resume ----
     step, updates_done, n_episodes, wall_before = 0, 0, 0, 0.0
@@ -535,9 +586,7 @@ def train(cfg: DDPGConfig, command: str | None = None) -> dict[str, Any]:
         ou_state = ck["ou_state"].numpy().copy()
         step, updates_done, n_episodes = ck["step"], ck["updates_done"], ck["n_episodes"]
         eval_rows, train_returns, wall_before = ck["eval_rows"], ck["train_returns"], ck["wall_s"]
-    if cfg.normalize_observations:
-        obs_mean_t = torch.as_tensor(rms.mean, dtype=torch.float32)
-        obs_std_t = torch.as_tensor(rms.std, dtype=torch.float32)
+    sync_normaliser()
     config_json = {**dataclasses.asdict(cfg), "reference_resolved": reference,
                    "command": command or shlex.join([sys.executable, *sys.argv]),
                    "obs_dim": obs_dim, "act_dim": act_dim, "torch": torch.__version__,
@@ -572,7 +621,7 @@ def train(cfg: DDPGConfig, command: str | None = None) -> dict[str, Any]:
     def evaluate_and_checkpoint(logs: dict[str, float]) -> None:
         nonlocal eval_seconds
         t0 = time.perf_counter()
-        returns = evaluate_policy(eval_env, snapshot(actor), cfg.eval_episodes,
+        returns = evaluate_policy(eval_env, live_actor, cfg.eval_episodes,
                                   seed=10**6 + 1000 * cfg.seed)
         row = {"step": step, "eval_return_mean": float(returns.mean()),
                "eval_return_std": float(returns.std()), "alpha": alpha_at(cfg, step),
@@ -599,7 +648,7 @@ def train(cfg: DDPGConfig, command: str | None = None) -> dict[str, Any]:
     obs = np.asarray(obs, dtype=np.float32)
     ref = (info["reference_action"] - mid) / half if reference else np.zeros(act_dim)
     _param_noise_(behaviour, actor, param_noise_stddev, gen)
-    act_fn = snapshot(behaviour if noise_kind == "adaptive-param" else actor)
+    act_fn = live_behaviour if noise_kind == "adaptive-param" else live_actor
     episode_return = 0.0
     logs: dict[str, float] = {}
     steps_at_start, time_at_start = step, time.perf_counter()
@@ -643,7 +692,6 @@ def train(cfg: DDPGConfig, command: str | None = None) -> dict[str, Any]:
                 ou_state[:] = 0.0
                 if noise_kind == "adaptive-param":  # a new perturbation per episode
                     _param_noise_(behaviour, actor, param_noise_stddev, gen)
-                    act_fn = snapshot(behaviour)
             obs = np.asarray(next_obs, dtype=np.float32)
             if reference:
                 ref = (info["reference_action"] - mid) / half
@@ -652,8 +700,7 @@ def train(cfg: DDPGConfig, command: str | None = None) -> dict[str, Any]:
                                                    "next_obs", "done")))
         if cfg.normalize_observations and n:
             rms.update(chunk["obs"][:n])
-            obs_mean_t = torch.as_tensor(rms.mean, dtype=torch.float32)
-            obs_std_t = torch.as_tensor(rms.std, dtype=torch.float32)
+            sync_normaliser()
 
         # ---- train: updates / env steps kept at train_steps / rollout_steps ----
         alpha = alpha_at(cfg, step)
@@ -706,9 +753,6 @@ def train(cfg: DDPGConfig, command: str | None = None) -> dict[str, Any]:
             q_pi_mean = q_pi.detach().mean()
             logs = {"losses/critic": critic_loss.item(), "losses/actor_q": -q_pi_mean.item(),
                     "losses/reg": (actor_loss.detach() + q_pi_mean).item()}
-            # behaviour = current actor (action noise) or the same perturbation (parameter
-            # noise), with the current observation statistics either way
-            act_fn = snapshot(behaviour if noise_kind == "adaptive-param" else actor)
             if writer is not None:
                 for key, value in logs.items():
                     writer.add_scalar(key, value, step)

@@ -12,6 +12,7 @@ import torch
 
 from regq_agent.ddpg import (
     DDPGConfig,
+    LiveActor,
     RunningMeanStd,
     actor_snapshot,
     alpha_at,
@@ -127,6 +128,14 @@ def test_numpy_snapshot_matches_torch_actor() -> None:
             u = actor(torch.from_numpy(z)).numpy()
         np.testing.assert_allclose(snap.normalised_action(obs), u, atol=1e-5)
         np.testing.assert_allclose(snap(obs), (high + low) / 2 + u * (high - low) / 2, atol=1e-5)
+        mean32, std32 = rms.mean.astype(np.float32), rms.std.astype(np.float32)
+        live = LiveActor(actor, mean32, std32, 5.0, low, high)
+        np.testing.assert_allclose(live.normalised_action(obs), u, atol=1e-5)
+        with torch.no_grad():  # views, not copies: a weight update shows without refreshing
+            actor.net[0].weight.mul_(2.0)
+            u2 = actor(torch.from_numpy(z)).numpy()
+        np.testing.assert_allclose(live(obs), (high + low) / 2 + u2 * (high - low) / 2,
+                                   atol=1e-5)
 
 
 def test_running_mean_std_matches_numpy() -> None:
