@@ -98,7 +98,7 @@ class RacingConfig:
     epochs: int = _f(
         10, "NUM_EPOCHS of updates; epochs + 1 test rounds (epoch 0: the pretrained actor)"
     )
-    n_testing_episodes: int = _f(2, "[N_TESTING_EPISODES] test episodes per epoch (Table I: 5)")
+    n_testing_episodes: int = _f(5, "[N_TESTING_EPISODES] test episodes per epoch (Table I: 5)")
     l_testing_episodes: int = _f(
         3000, "[L_TESTING_EPISODES] steps per test episode (Table I: 3000)"
     )

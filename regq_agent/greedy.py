@@ -321,7 +321,8 @@ def update_actor(
 # results: metrics.csv, summary.json, the Fig. 3 plot
 # ----------------------------------------------------------------------------------------------
 def summarise(cfg: RacingConfig, bot: list[EpisodeResult], tests: list[EpisodeResult],
-              timings: dict[str, float]) -> dict[str, Any]:
+              timings: dict[str, float], stage_info: dict[str, Any] | None = None
+              ) -> dict[str, Any]:
     """Table III columns from the test episodes, as percentages of the bot's mean return."""
     bot_returns = np.array([r.total_reward for r in bot])
     by_epoch: dict[int, list[float]] = {}
@@ -334,6 +335,7 @@ def summarise(cfg: RacingConfig, bot: list[EpisodeResult], tests: list[EpisodeRe
         "epochs_tested": len(by_epoch),
         "samples": sum(r.steps for r in tests),
         "timings_s": {k: round(v, 1) for k, v in timings.items()},
+        "stages": stage_info or {},
     }
     if by_epoch and len(bot):
         best = max(tests, key=lambda r: r.total_reward)
@@ -353,7 +355,8 @@ def summarise(cfg: RacingConfig, bot: list[EpisodeResult], tests: list[EpisodeRe
 
 
 def write_results(out: Path, cfg: RacingConfig, bot: list[EpisodeResult],
-                  tests: list[EpisodeResult], timings: dict[str, float]) -> dict[str, Any]:
+                  tests: list[EpisodeResult], timings: dict[str, float],
+                  stage_info: dict[str, Any] | None = None) -> dict[str, Any]:
     """Write metrics.csv, summary.json and fig3.png (each replaced atomically)."""
     rows = [asdict(r) for r in bot + tests]
     tmp = out / "metrics.csv.tmp"
@@ -362,7 +365,7 @@ def write_results(out: Path, cfg: RacingConfig, bot: list[EpisodeResult],
         writer.writeheader()
         writer.writerows(rows)
     tmp.replace(out / "metrics.csv")
-    summary = summarise(cfg, bot, tests, timings)
+    summary = summarise(cfg, bot, tests, timings, stage_info)
     tmp = out / "summary.json.tmp"
     tmp.write_text(json.dumps(summary, indent=2) + "\n")
     tmp.replace(out / "summary.json")
@@ -443,6 +446,11 @@ def train(cfg: RacingConfig, out: Path, resume: bool = False,
             "buffer": buffer.state_dict(), "gen": gen.get_state(),
         }, ckpt_path)
 
+    def publish() -> dict[str, Any]:
+        info = {**state["stage_info"], "epoch_log": state.get("log", [])}
+        return write_results(out, cfg, _rows(state["bot"]), _rows(state["tests"]),
+                             state["timings"], info)
+
     def done(stage: str) -> bool:
         current = state["stage"]
         return current == "epochs" or STAGES.index(current) >= STAGES.index(stage)
@@ -492,11 +500,10 @@ def train(cfg: RacingConfig, out: Path, resume: bool = False,
         state["timings"]["pretrain"] = time.perf_counter() - t0
         checkpoint("pretrain")
         if cfg.stop_after_pretrain:
-            return write_results(out, cfg, _rows(state["bot"]), [], state["timings"])
+            return publish()
 
     # ---- 5. greedy epochs: test episodes -> critic updates -> actor updates
     envs = [make_env(cfg) for _ in range(cfg.n_testing_episodes)]
-    bot = _rows(state["bot"])
     log = state.setdefault("log", [])
     for epoch in range(state["epoch"], cfg.epochs + 1):
         t0 = time.perf_counter()
@@ -507,7 +514,7 @@ def train(cfg: RacingConfig, out: Path, resume: bool = False,
             state["timings"]["epochs"] = state["timings"].get("epochs", 0.0) + (
                 time.perf_counter() - t0)
             checkpoint("epochs")  # the episodes are in the buffer: a kill now loses nothing
-            write_results(out, cfg, bot, _rows(state["tests"]), state["timings"])
+            publish()
         tests = [r for r in _rows(state["tests"]) if r.epoch == epoch]
         t_test = time.perf_counter() - t0
         t0 = time.perf_counter()
@@ -524,10 +531,10 @@ def train(cfg: RacingConfig, out: Path, resume: bool = False,
             time.perf_counter() - t0)
         state["epoch"] = epoch + 1
         checkpoint("epochs")
-        summary = write_results(out, cfg, bot, _rows(state["tests"]), state["timings"])
+        summary = publish()
         tqdm.write(f"epoch {epoch}: mean test reward {entry['mean_reward']:.0f} "
                    f"({100 * entry['mean_reward'] / summary['bot_mean_return']:.1f}% of the bot)")
-    return write_results(out, cfg, bot, _rows(state["tests"]), state["timings"])
+    return publish()
 
 
 def _rows(rows: list[dict[str, Any]]) -> list[EpisodeResult]:
