@@ -290,6 +290,22 @@ def make_env(env_id: str, reference: str | None) -> gym.Env[Any, Any]:
     return env
 
 
+def _code_version() -> str | None:
+    """``git describe``-like id of the regq source tree (``+dirty`` if edited), if in a checkout."""
+    import subprocess
+
+    root = Path(__file__).resolve().parent.parent
+    try:
+        head = subprocess.run(["git", "-C", str(root), "rev-parse", "--short", "HEAD"],
+                              capture_output=True, text=True, timeout=5, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--",
+                                "regq_agent", "regq_envs"], capture_output=True, text=True,
+                               timeout=5, check=True).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return head + ("+dirty" if dirty else "")
+
+
 def reference_mean_return(reference: str | None) -> float | None:
     """The reference actor's measured mean return from its metadata, if recorded."""
     if reference is None:
@@ -590,7 +606,7 @@ def train(cfg: DDPGConfig, command: str | None = None) -> dict[str, Any]:
     config_json = {**dataclasses.asdict(cfg), "reference_resolved": reference,
                    "command": command or shlex.join([sys.executable, *sys.argv]),
                    "obs_dim": obs_dim, "act_dim": act_dim, "torch": torch.__version__,
-                   "gymnasium": gym.__version__}
+                   "gymnasium": gym.__version__, "code_version": _code_version()}
     (out / "config.json").write_text(json.dumps(config_json, indent=2) + "\n")
     writer = None
     if cfg.tensorboard:
@@ -832,7 +848,8 @@ def export_reference(run_dir: str | os.PathLike[str], out_path: str | os.PathLik
                        "command": cfg_json.get("command"), "steps": int(ck["step"]),
                        "seed": cfg.seed, "noise": cfg.noise,
                        "wall_s": round(float(ck["wall_s"]), 1),
-                       "torch": cfg_json.get("torch"), "gymnasium": cfg_json.get("gymnasium")},
+                       "torch": cfg_json.get("torch"), "gymnasium": cfg_json.get("gymnasium"),
+                       "code_version": cfg_json.get("code_version")},
         "evaluation": {"episodes": episodes, "seeds": f"{seed}..{seed + episodes - 1}",
                        "mean_return": round(float(returns.mean()), 2),
                        "std_return": round(float(returns.std()), 2),
