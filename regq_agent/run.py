@@ -6,6 +6,7 @@
     python -m regq_agent.run evaluate --run runs/x --track technical --video videos/x.mp4
     python -m regq_agent.run mujoco --env HalfCheetah-v5 --alpha 0.1 --steps 20000 --out runs/m
     python -m regq_agent.run mujoco --help
+    python -m regq_agent.run sweep --alphas 100 0.25 0.1 0.05 0.01 0 --seeds 0 1 --jobs 2
 
 ``racing`` runs Algorithm 1 end to end (bot baseline, dataset, feature fine-tuning, actor
 pretraining, regularised epochs) into a run folder holding ``config.json``, ``metrics.csv``,
@@ -21,7 +22,7 @@ from pathlib import Path
 
 from regq_agent.config import build_parser, config_from_args
 
-COMMANDS = ("racing", "evaluate", "mujoco")
+COMMANDS = ("racing", "evaluate", "mujoco", "sweep")
 
 
 def racing_parser(parser: argparse.ArgumentParser) -> None:
@@ -42,6 +43,10 @@ def main(argv: list[str] | None = None) -> int:
         from regq_agent.ddpg import main as ddpg_main
 
         return ddpg_main(argv[1:])
+    if argv[0] == "sweep":
+        from regq_agent.sweep import main as sweep_main
+
+        return sweep_main(argv[1:])
 
     parser = argparse.ArgumentParser(prog="python -m regq_agent.run",
                                      description=__doc__.splitlines()[0],
@@ -57,6 +62,7 @@ def main(argv: list[str] | None = None) -> int:
     ev.add_argument("--seed", type=int, default=0)
     ev.add_argument("--video", type=Path, default=None, help="MP4 of the first episode")
     sub.add_parser("mujoco", help="regularised DDPG on a MuJoCo task (see `mujoco --help`)")
+    sub.add_parser("sweep", help="the alpha x seed sweep of Table III (see `sweep --help`)")
     args = parser.parse_args(argv)
 
     if args.command == "evaluate":

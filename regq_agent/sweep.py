@@ -1,0 +1,205 @@
+"""The alpha x seed sweep of Table III, as local processes or Ray tasks, resumable.
+
+    python -m regq_agent.run sweep --alphas 100 0.25 0.1 0.05 0.01 0 --seeds 0 1 \
+        --preset cpu --out runs/sweep --jobs 2
+    python -m regq_agent.run sweep ... --ray auto          # each trial a task on a Ray cluster
+
+Per seed, the stages that do not depend on alpha (bot baseline, dataset, feature fine-tuning,
+actor pretraining) run once into ``<out>/seed<S>/pretrained``; every (alpha, seed) trial then
+starts its epochs from that checkpoint into ``<out>/seed<S>/alpha<A>``. A finished trial (its
+``summary.json`` has every epoch) is not rerun; an unfinished one resumes from its checkpoint.
+The table and plots are rewritten from the trials' ``metrics.csv`` files by ``aggregate``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from regq_agent.config import PRESETS, RacingConfig, add_config_arguments, config_from_args
+from regq_agent.greedy import CHECKPOINT, EpisodeResult
+
+DEFAULT_ALPHAS = (100.0, 0.25, 0.1, 0.05, 0.01, 0.0)
+SWEEP_COLUMNS = ("alpha", "max_R", "pct_max_R", "epoch_max_R", "max_mean_R", "pct_max_mean_R",
+                 "epoch_max_mean_R", "preset", "seeds", "epochs", "samples_per_trial")
+
+
+def trial_dir(out: Path, alpha: float, seed: int) -> Path:
+    return out / f"seed{seed}" / f"alpha{alpha:g}"
+
+
+def pretrained_dir(out: Path, seed: int) -> Path:
+    return out / f"seed{seed}" / "pretrained"
+
+
+def _finished(run: Path, cfg: RacingConfig) -> bool:
+    summary = run / "summary.json"
+    if not summary.exists():
+        return False
+    return json.loads(summary.read_text()).get("epochs_tested") == cfg.epochs + 1
+
+
+def run_pretrained(cfg: RacingConfig, out: Path) -> str:
+    """The alpha-free stages of one seed (a trial of its own); returns its folder."""
+    import torch
+
+    from regq_agent.greedy import train
+
+    torch.set_num_threads(cfg.torch_threads)
+    run = pretrained_dir(out, cfg.seed)
+    ckpt = run / CHECKPOINT
+    done = False
+    if ckpt.exists():
+        from regq_agent.checkpoint import load_checkpoint
+
+        done = load_checkpoint(ckpt)["state"]["stage"] == "pretrain"
+    if not done:
+        train(cfg.replace(stop_after_pretrain=True), run, resume=ckpt.exists())
+    return str(run)
+
+
+def run_trial(cfg: RacingConfig, out: Path) -> str:
+    """One (alpha, seed) trial from its seed's pretrained actor; resumes if interrupted."""
+    from regq_agent.greedy import train
+
+    run = trial_dir(out, cfg.alpha, cfg.seed)
+    if not _finished(run, cfg):
+        resume = (run / CHECKPOINT).exists()
+        train(cfg, run, resume=resume, init_from=None if resume else pretrained_dir(out, cfg.seed))
+    return str(run)
+
+
+def _map(fn: Callable[..., str], jobs: Sequence[tuple[RacingConfig, Path]], workers: int,
+         ray_address: str | None) -> list[str]:
+    if ray_address is not None:
+        try:
+            import ray
+        except ImportError as exc:
+            raise SystemExit("--ray needs the ray extra: pip install -e '.[ray]'") from exc
+        if not ray.is_initialized():
+            ray.init(address=None if ray_address == "local" else ray_address)
+        remote = ray.remote(num_cpus=jobs[0][0].torch_threads)(fn) if jobs else None
+        return ray.get([remote.remote(c, o) for c, o in jobs]) if remote else []
+    if workers <= 1:
+        return [fn(c, o) for c, o in jobs]
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        return list(pool.map(fn, *zip(*jobs, strict=True)))
+
+
+def sweep(base: RacingConfig, alphas: Sequence[float], seeds: Sequence[int], out: Path,
+          workers: int = 1, ray_address: str | None = None,
+          table: Path | None = None) -> list[dict[str, Any]]:
+    """Run every trial (skipping finished ones), then write the table and the plots."""
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "sweep.json").write_text(json.dumps(
+        {"alphas": list(alphas), "seeds": list(seeds), "base": base.to_dict()}, indent=2) + "\n")
+    _map(run_pretrained, [(base.replace(seed=s), out) for s in seeds], workers, ray_address)
+    jobs = [(base.replace(alpha=float(a), seed=s), out) for s in seeds for a in alphas]
+    _map(run_trial, jobs, workers, ray_address)
+    return aggregate(out, table)
+
+
+def _read_metrics(run: Path) -> tuple[list[EpisodeResult], list[EpisodeResult]]:
+    with (run / "metrics.csv").open() as f:
+        rows = [EpisodeResult(int(r["epoch"]), int(r["episode"]), int(r["seed"]),
+                              float(r["total_reward"]), int(r["steps"]), int(r["recoveries"]),
+                              int(r["laps"])) for r in csv.DictReader(f)]
+    return [r for r in rows if r.epoch < 0], [r for r in rows if r.epoch >= 0]
+
+
+def aggregate(out: Path, table: Path | None = None) -> list[dict[str, Any]]:
+    """Table III from the trials' metrics: per alpha, over every seed's test episodes.
+
+    ``max_R`` is the best single test episode; ``max_mean_R`` the best epoch mean over all
+    seeds' episodes of that epoch; both also as % of the bot's mean return (pooled over seeds).
+    """
+    spec = json.loads((out / "sweep.json").read_text())
+    base = RacingConfig.from_dict(spec["base"])
+    rows: list[dict[str, Any]] = []
+    curves: dict[str, list[EpisodeResult]] = {}
+    bots: list[EpisodeResult] = []
+    for alpha in spec["alphas"]:
+        tests: list[EpisodeResult] = []
+        for seed in spec["seeds"]:
+            run = trial_dir(out, alpha, seed)
+            if not (run / "metrics.csv").exists():
+                continue
+            bot, t = _read_metrics(run)
+            tests += t
+            if alpha == spec["alphas"][0]:
+                bots += bot
+        if not tests:
+            continue
+        curves[f"alpha={alpha:g}"] = tests
+        bot_mean = float(np.mean([b.total_reward for b in bots])) if bots else float("nan")
+        best = max(tests, key=lambda r: r.total_reward)
+        epochs = sorted({r.epoch for r in tests})
+        means = {e: float(np.mean([r.total_reward for r in tests if r.epoch == e]))
+                 for e in epochs}
+        best_epoch = max(means, key=lambda e: means[e])
+        rows.append({
+            "alpha": alpha, "max_R": round(best.total_reward, 1),
+            "pct_max_R": round(100 * best.total_reward / bot_mean, 2),
+            "epoch_max_R": best.epoch, "max_mean_R": round(means[best_epoch], 1),
+            "pct_max_mean_R": round(100 * means[best_epoch] / bot_mean, 2),
+            "epoch_max_mean_R": best_epoch, "preset": base.preset,
+            "seeds": " ".join(str(s) for s in spec["seeds"]), "epochs": max(epochs),
+            "samples_per_trial": (max(epochs) + 1) * base.n_testing_episodes
+            * base.l_testing_episodes,
+        })
+    table = table or out / "racing_alpha_sweep.csv"
+    table.parent.mkdir(parents=True, exist_ok=True)
+    with table.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=SWEEP_COLUMNS)
+        writer.writeheader()
+        writer.writerows(rows)
+    if curves:
+        from regq_agent.plots import plot_epochs
+
+        title = f"RegQRacing-v0 alpha sweep, preset {base.preset}, seeds {spec['seeds']}"
+        plot_epochs(table.with_name("racing_alpha_sweep_all.png"), curves, bots, title=title)
+        ranked = sorted(rows, key=lambda r: -r["max_mean_R"])
+        largest = max(rows, key=lambda r: r["alpha"])
+        pair = {f"alpha={ranked[0]['alpha']:g} (best)": curves[f"alpha={ranked[0]['alpha']:g}"]}
+        pair[f"alpha={largest['alpha']:g} (largest)"] = curves[f"alpha={largest['alpha']:g}"]
+        plot_epochs(table.with_name("racing_alpha_sweep_best_vs_largest.png"), pair, bots,
+                    title=title, band=True)
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m regq_agent.run sweep",
+                                     description=__doc__.splitlines()[0])
+    parser.add_argument("--alphas", type=float, nargs="+", default=list(DEFAULT_ALPHAS))
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0])
+    parser.add_argument("--preset", choices=sorted(PRESETS), default="cpu")
+    parser.add_argument("--out", type=Path, default=Path("runs/sweep"))
+    parser.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1),
+                        help="local worker processes (each runs one trial at a time)")
+    parser.add_argument("--ray", default=None, metavar="ADDRESS",
+                        help="run trials as Ray tasks on this cluster ('auto', an address, or "
+                             "'local' for a fresh local ray.init())")
+    parser.add_argument("--table", type=Path, default=None,
+                        help="where the CSV goes (default <out>/racing_alpha_sweep.csv)")
+    parser.add_argument("--aggregate-only", action="store_true",
+                        help="only rebuild the table and plots from finished trials")
+    add_config_arguments(parser, RacingConfig, skip=("preset", "alpha", "seed"))
+    args = parser.parse_args(argv)
+    if args.aggregate_only:
+        rows = aggregate(args.out, args.table)
+    else:
+        base = config_from_args(args)
+        if "torch_threads" not in vars(args):  # one trial per core by default
+            base = base.replace(torch_threads=max(1, (os.cpu_count() or 1) // max(args.jobs, 1)))
+        rows = sweep(base, args.alphas, args.seeds, args.out, args.jobs, args.ray, args.table)
+    for row in rows:
+        print(json.dumps(row))
+    return 0
