@@ -177,3 +177,13 @@ def test_fig6_tiny_run_is_resumable(tmp_path: Path) -> None:
     assert fig6_main(argv) == 0  # finished trials are skipped, results re-aggregated
     assert (tmp_path / "runs" / "InvertedDoublePendulum-v5" / "alpha_0" / "seed_0" /
             "checkpoint.pt").stat().st_mtime_ns == stamp
+
+
+def test_dict_observation_task_with_the_analytic_reference(tmp_path: Path) -> None:
+    out = tmp_path / "fetch"
+    assert main(["--env", "RegQFetchReach-v4", "--alpha", "0.1", "--steps", "200",
+                 "--eval-every", "100", "--eval-episodes", "1", "--out", str(out),
+                 "--no-progress"]) == 0
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["reference_resolved"] == "FetchReach-v4" and cfg["obs_dim"] == 16
+    assert [int(r["step"]) for r in _rows(out)] == [0, 100, 200]
