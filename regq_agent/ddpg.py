@@ -40,7 +40,7 @@ Usage::
     python -m regq_agent.ddpg --env HalfCheetah-v5 --alpha 0.1 --steps 100000 --out runs/hc
     python -m regq_agent.ddpg --env HalfCheetah-v5 --out runs/hc --resume   # after a kill
     python -m regq_agent.ddpg export runs/hc --out my_actor                # -> my_actor.npz
-    python -m regq_agent.ddpg fig6 --steps 60000 --seeds 0 1 2             # paper Fig. 6
+    python -m regq_agent.ddpg fig6                 # paper Fig. 6: 4 tasks x 3 alphas x 5 seeds
 
 A run folder holds ``config.json``, ``eval.csv`` (``step, eval_return_mean, eval_return_std``,
 ...), ``checkpoint.pt`` (written atomically at every evaluation; ``--resume`` continues from it)
@@ -902,6 +902,10 @@ def _run_trial(trial: _Trial) -> str:
 def fig6_main(argv: Sequence[str] | None = None) -> int:
     """``python -m regq_agent.ddpg fig6``: run (resumably) and aggregate the Fig. 6 comparison.
 
+    Defaults: 4 tasks x {0, 0.1, decay} x 5 seeds x 200k env steps, evaluated every 10k steps
+    on 5 episodes, 2 trials at a time: 12M env steps, about 1.5-2 h on the 2-core machine at the
+    ~2 000 env steps/s measured for two parallel trials.
+
     Finished trials (``done.json`` present) are skipped; unfinished ones resume from their
     checkpoint. Writes ``<csv>`` (env, variant, seed, steps, eval_return, eval_return_std) and
     ``<png_prefix>_<env>.png`` per task: mean over seeds with a +-1 std band per variant and the
@@ -912,14 +916,15 @@ def fig6_main(argv: Sequence[str] | None = None) -> int:
                                 description=fig6_main.__doc__)
     p.add_argument("--envs", nargs="+", default=list(FIG6_ENVS), help="tasks")
     p.add_argument("--variants", nargs="+", default=list(FIG6_VARIANTS), help="alpha schedules")
-    p.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2], help="seeds")
-    p.add_argument("--steps", type=int, default=60_000, help="env steps per trial")
-    p.add_argument("--eval-every", type=int, default=5000, help="env steps between evaluations")
+    p.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4], help="seeds")
+    p.add_argument("--steps", type=int, default=200_000, help="env steps per trial")
+    p.add_argument("--eval-every", type=int, default=10_000,
+                   help="env steps between evaluations")
     p.add_argument("--eval-episodes", type=int, default=5, help="episodes per evaluation")
     p.add_argument("--runs-dir", default="runs/mujoco_fig6", help="one folder per trial")
     p.add_argument("--csv", default="results/mujoco_fig6.csv", help="aggregated results")
     p.add_argument("--png-prefix", default="results/mujoco_fig6", help="PNG per task prefix")
-    p.add_argument("--jobs", type=int, default=1, help="trials run in parallel (1 thread each)")
+    p.add_argument("--jobs", type=int, default=2, help="trials run in parallel (1 thread each)")
     p.add_argument("--no-run", action="store_true", help="only aggregate existing trials")
     p.add_argument("--extra", default="", help="extra DDPG flags for every trial, one string")
     a = p.parse_args(argv)
