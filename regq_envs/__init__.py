@@ -22,6 +22,11 @@ _EXPORTS = {
     "CarSpec": "regq_envs.racing.car",
     "LabelWrapper": "regq_envs.labels",
     "load_reference": "regq_envs.references",
+    "reference_metadata": "regq_envs.references",
+    "shipped_references": "regq_envs.references",
+    "MLPReference": "regq_envs.references",
+    "FetchReachReference": "regq_envs.references",
+    "ReferenceFileError": "regq_envs.references",
 }
 
 __all__ = ["register_all", *_EXPORTS]
