@@ -37,7 +37,6 @@ from numpy.typing import NDArray
 from torch import Tensor
 from tqdm import tqdm
 
-import regq_envs  # noqa: F401  (registers RegQRacing-v0)
 from regq_agent.buffer import FeatureReplayBuffer
 from regq_agent.checkpoint import load_checkpoint, save_checkpoint
 from regq_agent.config import RacingConfig, from_dict, to_dict
@@ -52,6 +51,7 @@ from regq_agent.losses import (
     td_target,
 )
 from regq_agent.networks import Actor, Critic
+from regq_envs.play import run_episode  # also registers RegQRacing-v0
 
 STAGES = ("start", "baseline", "dataset", "features", "pretrain")
 CHECKPOINT = "checkpoint.pt"
@@ -91,14 +91,9 @@ def run_bot_episodes(cfg: RacingConfig) -> list[EpisodeResult]:
     results = []
     for k in tqdm(range(cfg.n_bot_episodes), desc="bot baseline", unit="episode"):
         seed = episode_seed(cfg, -1, k)
-        _, info = env.reset(seed=seed)
-        total, steps, done = 0.0, 0, False
-        while not done:
-            _, reward, terminated, truncated, info = env.step(info["reference_action"])
-            total += float(reward)
-            steps += 1
-            done = terminated or truncated
-        results.append(EpisodeResult(-1, k, seed, total, steps, info["recoveries"], info["lap"]))
+        ep = run_episode(env, "bot", seed, progress=False)
+        results.append(EpisodeResult(-1, k, seed, ep["total_reward"], ep["steps"],
+                                     ep["recoveries"], ep["laps"]))
     return results
 
 

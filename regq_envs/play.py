@@ -50,7 +50,7 @@ def run_episode(
         bar.update(1)
         done = terminated or truncated
     bar.close()
-    return {"seed": seed, "total_reward": round(total, 2), "steps": steps, "laps": info["lap"],
+    return {"seed": seed, "total_reward": total, "steps": steps, "laps": info["lap"],
             "lap_times_s": lap_times, "recoveries": info["recoveries"], "last_obs": obs}
 
 
@@ -93,6 +93,7 @@ def main(argv: list[str] | None = None) -> int:
             cv2.imwrite(str(args.out / f"{name}_obs.png"), cv2.cvtColor(big, cv2.COLOR_RGB2BGR))
             print(f"wrote {video}")
         res.pop("last_obs")
+        res["total_reward"] = round(res["total_reward"], 2)
         results.append(res)
         print(json.dumps(res))
     totals = np.array([r["total_reward"] for r in results])
