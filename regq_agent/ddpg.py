@@ -987,18 +987,29 @@ def _aggregate_fig6(trials: list[_Trial], csv_path: Path, png_prefix: str) -> No
                                                "eval_return_std"], lineterminator="\n")
         writer.writeheader()
         writer.writerows(rows)
+    plot_fig6(csv_path, png_prefix)
+
+
+def plot_fig6(csv_path: Path, png_prefix: str) -> list[str]:
+    """One PNG per task from a Fig. 6 CSV: mean +- std over seeds per variant, reference line.
+
+    Returns the PNG paths written.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    with open(csv_path, newline="") as f:
+        rows = [{"env": r["env"], "variant": r["variant"], "seed": int(r["seed"]),
+                 "steps": int(r["steps"]), "eval_return": float(r["eval_return"])}
+                for r in csv.DictReader(f)]
     labels = {"0": "alpha = 0 (DDPG)", "0.1": "alpha = 0.1", "decay": "alpha: exp. decay"}
-    for env_id in dict.fromkeys(t.env for t in trials):
+    written = []
+    for env_id in dict.fromkeys(r["env"] for r in rows):
         env_rows = [r for r in rows if r["env"] == env_id]
-        if not env_rows:
-            continue
         fig, ax = plt.subplots(figsize=(6, 3.5))
-        for variant in dict.fromkeys(t.variant for t in trials):
+        for variant in dict.fromkeys(r["variant"] for r in env_rows):
             vr = [r for r in env_rows if r["variant"] == variant]
             if not vr:
                 continue
@@ -1019,6 +1030,8 @@ def _aggregate_fig6(trials: list[_Trial], csv_path: Path, png_prefix: str) -> No
         fig.tight_layout()
         fig.savefig(f"{png_prefix}_{env_id}.png", dpi=100)
         plt.close(fig)
+        written.append(f"{png_prefix}_{env_id}.png")
+    return written
 
 
 # ============================================================================================

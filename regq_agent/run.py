@@ -22,7 +22,7 @@ from pathlib import Path
 
 from regq_agent.config import build_parser, config_from_args
 
-COMMANDS = ("racing", "evaluate", "mujoco", "sweep")
+COMMANDS = ("racing", "evaluate", "mujoco", "sweep", "sac")
 
 
 def racing_parser(parser: argparse.ArgumentParser) -> None:
@@ -47,6 +47,10 @@ def main(argv: list[str] | None = None) -> int:
         from regq_agent.sweep import main as sweep_main
 
         return sweep_main(argv[1:])
+    if argv[0] == "sac":
+        from regq_agent.sb3_baseline import main as sac_main
+
+        return sac_main(argv[1:])
 
     parser = argparse.ArgumentParser(prog="python -m regq_agent.run",
                                      description=__doc__.splitlines()[0],
@@ -63,6 +67,7 @@ def main(argv: list[str] | None = None) -> int:
     ev.add_argument("--video", type=Path, default=None, help="MP4 of the first episode")
     sub.add_parser("mujoco", help="regularised DDPG on a MuJoCo task (see `mujoco --help`)")
     sub.add_parser("sweep", help="the alpha x seed sweep of Table III (see `sweep --help`)")
+    sub.add_parser("sac", help="pure RL baseline: SB3 SAC from pixels (see `sac --help`)")
     args = parser.parse_args(argv)
 
     if args.command == "evaluate":

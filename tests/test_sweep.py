@@ -38,3 +38,20 @@ def test_two_trial_sweep_on_local_ray(tmp_path):
     pytest.importorskip("ray")
     rows = sweep(TINY.replace(epochs=1), [0.25, 0.0], [0], tmp_path, ray_address="local")
     assert len(rows) == 2
+
+
+def test_sb3_sac_baseline_runs_and_resumes(tmp_path):
+    pytest.importorskip("stable_baselines3")
+    from regq_agent.run import main
+
+    out = tmp_path / "sac"
+    args = ["sac", "--samples", "40", "--eval-every", "20", "--eval-episodes", "1",
+            "--episode-steps", "15", "--buffer-size", "100", "--learning-starts", "10",
+            "--batch-size", "8", "--threads", "1", "--out", str(out)]
+    assert main(args) == 0
+    with (out / "eval.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert [int(r["samples"]) for r in rows] == [20, 40]
+    assert main([*args[:2], "60", *args[3:], "--resume"]) == 0
+    with (out / "eval.csv").open() as f:
+        assert [int(r["samples"]) for r in csv.DictReader(f)] == [20, 40, 60]

@@ -1,0 +1,110 @@
+"""Pure RL from pixels with a standard library: Stable-Baselines3 SAC (CnnPolicy) on RegQRacing-v0.
+
+    python -m regq_agent.run sac --samples 165000 --eval-every 15000 --seed 0 --out runs/sac
+
+The env is used exactly as ``gym.make("RegQRacing-v0")`` gives it (the reuse promise): SAC learns
+steering from 96x96 pixels and the reward alone; ``info["reference_action"]`` is ignored. Every
+``eval_every`` environment samples the deterministic policy drives ``eval_episodes`` test
+episodes of the racing protocol (3000 steps), and ``eval.csv`` gets one row per episode
+(samples, episode, seed, total_reward, pct_of_bot). Model and replay buffer are saved after every
+chunk (atomically), so ``--resume`` continues a killed run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+import regq_envs  # noqa: F401
+from regq_envs.play import run_episode
+
+
+def evaluate_policy(model: Any, env: gym.Env, episodes: int, seed: int) -> list[float]:
+    """Total reward of ``episodes`` deterministic episodes of an SB3 model."""
+    totals = []
+    for k in range(episodes):
+        obs, _ = env.reset(seed=seed + k)
+        total, done = 0.0, False
+        while not done:
+            action, _ = model.predict(obs, deterministic=True)
+            obs, reward, terminated, truncated, _ = env.step(action)
+            total += float(reward)
+            done = terminated or truncated
+        totals.append(total)
+    return totals
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m regq_agent.run sac",
+                                     description=__doc__.splitlines()[0])
+    parser.add_argument("--samples", type=int, default=165_000, help="env samples in all")
+    parser.add_argument("--eval-every", type=int, default=15_000, help="samples per chunk")
+    parser.add_argument("--eval-episodes", type=int, default=5)
+    parser.add_argument("--episode-steps", type=int, default=3000)
+    parser.add_argument("--buffer-size", type=int, default=50_000, help="replay size, frames")
+    parser.add_argument("--learning-starts", type=int, default=1000)
+    parser.add_argument("--batch-size", type=int, default=256, help="SAC's default")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--track", default="default")
+    parser.add_argument("--threads", type=int, default=2, help="torch threads")
+    parser.add_argument("--out", type=Path, default=Path("runs/sac"))
+    parser.add_argument("--resume", action="store_true")
+    args = parser.parse_args(argv)
+    if args.samples < 1 or args.eval_every < 1:
+        parser.error("--samples and --eval-every must be >= 1")
+    try:
+        import torch
+        from stable_baselines3 import SAC
+    except ImportError as exc:
+        raise SystemExit("the SAC baseline needs stable-baselines3 (the test extra)") from exc
+
+    torch.set_num_threads(args.threads)
+    out = args.out
+    model_file, buffer_file, csv_file = out / "model.zip", out / "replay.pkl", out / "eval.csv"
+    if model_file.exists() and not args.resume:
+        raise SystemExit(f"{out} already holds a run; pass --resume or another --out")
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "config.json").write_text(json.dumps(vars(args), default=str, indent=2) + "\n")
+
+    def make() -> gym.Env:
+        return gym.make("RegQRacing-v0", track=args.track, max_episode_steps=args.episode_steps)
+
+    env, eval_env = make(), make()
+    bot = [run_episode(eval_env, "bot", 10_000 + k, progress=False)["total_reward"]
+           for k in range(args.eval_episodes)]
+    bot_mean = float(np.mean(bot))
+    if model_file.exists():
+        model = SAC.load(model_file, env=env, device="cpu")
+        if buffer_file.exists():
+            model.load_replay_buffer(buffer_file)
+    else:
+        model = SAC("CnnPolicy", env, buffer_size=args.buffer_size, seed=args.seed,
+                    learning_starts=args.learning_starts, batch_size=args.batch_size,
+                    optimize_memory_usage=True,
+                    replay_buffer_kwargs={"handle_timeout_termination": False},
+                    device="cpu", verbose=0)
+        with csv_file.open("w", newline="") as f:
+            csv.writer(f).writerow(["samples", "episode", "seed", "total_reward", "pct_of_bot"])
+    while model.num_timesteps < args.samples:
+        chunk = min(args.eval_every, args.samples - model.num_timesteps)
+        model.learn(total_timesteps=chunk, reset_num_timesteps=False)
+        totals = evaluate_policy(model, eval_env, args.eval_episodes, seed=args.seed * 1000)
+        with csv_file.open("a", newline="") as f:
+            writer = csv.writer(f)
+            for k, total in enumerate(totals):
+                writer.writerow([model.num_timesteps, k, args.seed * 1000 + k, round(total, 2),
+                                 round(100 * total / bot_mean, 2)])
+        for target, save in ((model_file, model.save), (buffer_file, model.save_replay_buffer)):
+            tmp = target.with_name(target.stem + ".tmp" + target.suffix)
+            save(tmp)
+            os.replace(tmp, target)
+        print(f"{model.num_timesteps} samples: mean test reward {np.mean(totals):.0f} "
+              f"({100 * np.mean(totals) / bot_mean:.1f}% of the bot)", flush=True)
+    return 0

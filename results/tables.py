@@ -1,0 +1,93 @@
+"""Regenerate every table and plot in results/README.md from the committed CSV files.
+
+    python results/tables.py            # prints the markdown tables, rewrites the PNGs
+
+Inputs (all in results/): ``mujoco_fig6.csv`` (Fig. 6) and ``racing_cpu_alpha0.25_seed0/
+metrics.csv`` (the default racing run). Missing inputs are skipped with a note.
+"""
+
+from __future__ import annotations
+
+import csv
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from regq_agent.ddpg import plot_fig6, reference_mean_return
+from regq_agent.greedy import EpisodeResult
+from regq_agent.plots import plot_epochs
+
+HERE = Path(__file__).resolve().parent
+VARIANTS = {"0": "alpha = 0 (DDPG)", "0.1": "alpha = 0.1", "decay": "alpha decay"}
+
+
+def mujoco_table(path: Path, last_k: int = 3) -> str:
+    """Per task and variant: mean +- std over seeds of the mean of the last ``last_k`` evals."""
+    rows = list(csv.DictReader(path.open()))
+    by: dict[tuple[str, str, int], list[tuple[int, float]]] = defaultdict(list)
+    for r in rows:
+        key = (r["env"], r["variant"], int(r["seed"]))
+        by[key].append((int(r["steps"]), float(r["eval_return"])))
+    envs = list(dict.fromkeys(r["env"] for r in rows))
+    lines = ["| task | reference | " + " | ".join(VARIANTS.values()) + " |",
+             "|---|---:|" + "---:|" * len(VARIANTS)]
+    for env in envs:
+        cells = []
+        for variant in VARIANTS:
+            finals = []
+            for (e, v, _seed), curve in by.items():
+                if e == env and v == variant:
+                    curve.sort()
+                    finals.append(np.mean([ret for _, ret in curve[-last_k:]]))
+            cells.append(f"{np.mean(finals):.0f} +- {np.std(finals):.0f} ({len(finals)})"
+                         if finals else "-")
+        ref = reference_mean_return(env)
+        lines.append(f"| {env} | {ref:.0f} | " + " | ".join(cells) + " |")
+    steps = max(int(r["steps"]) for r in rows)
+    plot_fig6(path, str(HERE / "mujoco_fig6"))
+    return (f"Mean over the last {last_k} evaluations (up to {steps} env steps), mean +- std "
+            f"over seeds (number of seeds):\n\n" + "\n".join(lines))
+
+
+def racing_table(run: Path) -> str:
+    """Table II (bot) and Table III (this run) from a run's metrics.csv; rewrites its fig3."""
+    results = [EpisodeResult(int(r["epoch"]), int(r["episode"]), int(r["seed"]),
+                             float(r["total_reward"]), int(r["steps"]), int(r["recoveries"]),
+                             int(r["laps"])) for r in csv.DictReader((run / "metrics.csv").open())]
+    bot = [r for r in results if r.epoch < 0]
+    tests = [r for r in results if r.epoch >= 0]
+    bot_mean = float(np.mean([r.total_reward for r in bot]))
+    out = ["Bot (Table II): " + ", ".join(f"{r.total_reward:.0f}" for r in bot)
+           + f"; mean {bot_mean:.0f}, max {max(r.total_reward for r in bot):.0f}", "",
+           "| epoch | episodes' total reward | mean | % of bot | recoveries |",
+           "|---:|---|---:|---:|---:|"]
+    for e in sorted({r.epoch for r in tests}):
+        ep = [r for r in tests if r.epoch == e]
+        mean = float(np.mean([r.total_reward for r in ep]))
+        out.append(f"| {e} | " + ", ".join(f"{r.total_reward:.0f}" for r in ep)
+                   + f" | {mean:.0f} | {100 * mean / bot_mean:.1f} | "
+                   + f"{sum(r.recoveries for r in ep)} |")
+    best = max(tests, key=lambda r: r.total_reward)
+    means = {e: np.mean([r.total_reward for r in tests if r.epoch == e])
+             for e in {r.epoch for r in tests}}
+    e_best = max(means, key=lambda e: means[e])
+    out += ["", f"max_R {best.total_reward:.0f} ({100 * best.total_reward / bot_mean:.2f}% of "
+            f"the bot, epoch {best.epoch}); max_mean_R {means[e_best]:.0f} "
+            f"({100 * means[e_best] / bot_mean:.2f}%, epoch {e_best})"]
+    plot_epochs(run / "fig3.png", {"alpha=0.25": tests}, bot,
+                title="RegQRacing-v0 (default), preset cpu, seed 0")
+    return "\n".join(out)
+
+
+def main() -> None:
+    fig6 = HERE / "mujoco_fig6.csv"
+    print("## MuJoCo (Fig. 6)\n")
+    print(mujoco_table(fig6) if fig6.exists() else f"({fig6} missing)")
+    run = HERE / "racing_cpu_alpha0.25_seed0"
+    print("\n## Racing, default run\n")
+    print(racing_table(run) if (run / "metrics.csv").exists() else f"({run} missing)")
+
+
+if __name__ == "__main__":
+    main()
