@@ -222,7 +222,12 @@ _PAPER = RacingConfig(
 )
 
 # Provisional, see the module docstring: paper networks, scaled-down counts.
-_CPU = RacingConfig(preset="cpu")
+# Table I's networks, learning rates, gamma and test episodes, 1/8 of its updates per epoch.
+# With 1500 critic steps at lr 1e-5 the critic cannot grow to Q ~ r / (1 - gamma) ~ 340 within
+# an epoch (Adam moves each weight by ~lr per step), so rewards are scaled by 0.1 in the TD
+# target: Q ~ 34 is reachable, and the actor's objective (4) keeps its balance because both
+# Q(x, pi) and the weight Q(x, ref) scale alike.
+_CPU = RacingConfig(preset="cpu", reward_scale=0.1)
 
 # Provisional: a first look in < 3 minutes; small frames, short episodes, tiny networks.
 _SMOKE = RacingConfig(

@@ -25,6 +25,8 @@ import copy
 import csv
 import json
 import math
+import os
+import shutil
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -55,6 +57,7 @@ from regq_envs.play import run_episode  # also registers RegQRacing-v0
 
 STAGES = ("start", "baseline", "dataset", "features", "pretrain")
 CHECKPOINT = "checkpoint.pt"
+PRETRAINED = "pretrained.pt"  # the checkpoint as it was right after actor pretraining
 DATASET = "dataset.npz"
 
 
@@ -383,9 +386,9 @@ def train(cfg: RacingConfig, out: Path, resume: bool = False,
         cfg: the configuration (saved as ``config.json``).
         out: the run folder.
         resume: continue from ``out/checkpoint.pt`` (an error if the config differs).
-        init_from: a run folder whose ``pretrain`` checkpoint is reused (the alpha sweep shares
-            baseline, dataset, features and pretraining; its config must match but for alpha
-            and the epoch loop).
+        init_from: a run folder whose ``pretrained.pt`` (or a ``checkpoint.pt`` that stopped
+            after pretraining) is reused: the alpha sweep shares baseline, dataset, features
+            and pretraining; the config must match but for alpha and the epoch loop.
     """
     torch.set_num_threads(cfg.torch_threads)
     torch.set_flush_denormal(True)  # tiny activations of a fresh CNN are slow on x86 otherwise
@@ -410,7 +413,9 @@ def train(cfg: RacingConfig, out: Path, resume: bool = False,
 
     source = ckpt_path if (resume and ckpt_path.exists()) else None
     if source is None and init_from is not None:
-        source = Path(init_from) / CHECKPOINT
+        source = Path(init_from) / PRETRAINED
+        if not source.exists():
+            source = Path(init_from) / CHECKPOINT
     if source is not None:
         ck = load_checkpoint(source)
         check_compatible(cfg, from_dict(ck["config"]), source,
@@ -494,6 +499,9 @@ def train(cfg: RacingConfig, out: Path, resume: bool = False,
         state["stage_info"]["pretrain"] = pretrain_actor(cfg, actor, feats, data, gen)
         state["timings"]["pretrain"] = time.perf_counter() - t0
         checkpoint("pretrain")
+        # kept beside the rolling checkpoint, so other alphas can start from this actor later
+        shutil.copyfile(ckpt_path, out / (PRETRAINED + ".tmp"))
+        os.replace(out / (PRETRAINED + ".tmp"), out / PRETRAINED)
         if cfg.stop_after_pretrain:
             return publish()
 
