@@ -9,13 +9,14 @@ Presets:
   Table III; a few thousand supervised states; tens of epochs). Values the paper does not give
   (batch size, fine-tuning schedule, pretraining steps, replay capacity) are marked
   "not in the paper" in the field help. Meant for a GPU.
-* ``cpu``: the default; same networks as ``paper`` (Table I widths), fewer episodes and updates
-  so the whole run finishes on two CPU cores in at most ~45 minutes. **Provisional** values,
-  sized from measurements on the 2-core dev machine (GoogLeNet 96x96 inference ~150 img/s at
-  batch 1, ~500 img/s at batch 32; fine-tuning ~100 img/s; one fused-Adam step of a 2002-wide
-  network at batch 64 ~20-35 ms; the env itself ~10k steps/s): per epoch ~6000 test steps
-  (~60 s, feature extraction bound) + 1500 critic and 1500 actor steps (~110 s); 10 epochs
-  ~28 min, plus ~5 min for the dataset, fine-tuning and pretraining. To be re-timed by the lead.
+* ``cpu``: the default; Table I's networks, learning rates, gamma and 5 x 3000-step test
+  episodes, with 1500 critic + 1500 actor steps per epoch (1/8 of Table I), 10 epochs and
+  rewards x 0.1 in the TD target (see ``_CPU``). Sized from measurements on the 2-core machine:
+  GoogLeNet 96x96 inference ~340 img/s at batch 5 and fine-tuning ~180 img/s; one fused-Adam
+  step of the 2002/2005-wide nets at batch 64 ~35 ms with 2 threads (~65-100 ms with 1 thread
+  while another job shares the cores). Measured with 1 thread next to another job: ~80 s of
+  test episodes and ~250 s of updates per epoch; the stage wall-clocks of a run are in its
+  ``summary.json``.
 * ``smoke``: a first look / CI run, under 3 minutes: small images, short episodes, tiny widths.
 
 >>> cfg = PRESETS["cpu"]
