@@ -321,7 +321,8 @@ def update_actor(
 def summarise(cfg: RacingConfig, bot: list[EpisodeResult], tests: list[EpisodeResult],
               timings: dict[str, float], stage_info: dict[str, Any] | None = None
               ) -> dict[str, Any]:
-    """Table III columns from the test episodes, as percentages of the bot's mean return."""
+    """Table III columns from the test episodes, as percentages of the bot's (as the paper:
+    ``max_R`` over the bot's best episode, ``max_mean_R`` over the bot's mean)."""
     bot_returns = np.array([r.total_reward for r in bot])
     by_epoch: dict[int, list[float]] = {}
     for r in tests:
@@ -342,7 +343,8 @@ def summarise(cfg: RacingConfig, bot: list[EpisodeResult], tests: list[EpisodeRe
         ref = summary["bot_mean_return"]
         summary.update({
             "max_R": best.total_reward, "epoch_max_R": best.epoch,
-            "pct_max_R": 100.0 * best.total_reward / ref,
+            # Table III: max_R against the bot's best episode, the best mean against its mean
+            "pct_max_R": 100.0 * best.total_reward / summary["bot_max_return"],
             "max_mean_R": means[best_mean_epoch], "epoch_max_mean_R": best_mean_epoch,
             "pct_max_mean_R": 100.0 * means[best_mean_epoch] / ref,
             "pretrained_mean_R": means.get(0), "final_mean_R": means[max(means)],

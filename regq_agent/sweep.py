@@ -118,8 +118,8 @@ def _read_metrics(run: Path) -> tuple[list[EpisodeResult], list[EpisodeResult]]:
 def aggregate(out: Path, table: Path | None = None) -> list[dict[str, Any]]:
     """Table III from the trials' metrics: per alpha, over every seed's test episodes.
 
-    ``max_R`` is the best single test episode; ``max_mean_R`` the best epoch mean over all
-    seeds' episodes of that epoch; both also as % of the bot's mean return (pooled over seeds).
+    ``max_R`` is the best single test episode, as % of the bot's best episode; ``max_mean_R`` the
+    best epoch mean over all seeds' episodes of that epoch, as % of the bot's mean (Table III).
     """
     spec = json.loads((out / "sweep.json").read_text())
     base = RacingConfig.from_dict(spec["base"])
@@ -140,6 +140,7 @@ def aggregate(out: Path, table: Path | None = None) -> list[dict[str, Any]]:
             continue
         curves[f"alpha={alpha:g}"] = tests
         bot_mean = float(np.mean([b.total_reward for b in bots])) if bots else float("nan")
+        bot_max = float(max(b.total_reward for b in bots)) if bots else float("nan")
         best = max(tests, key=lambda r: r.total_reward)
         epochs = sorted({r.epoch for r in tests})
         means = {e: float(np.mean([r.total_reward for r in tests if r.epoch == e]))
@@ -147,7 +148,7 @@ def aggregate(out: Path, table: Path | None = None) -> list[dict[str, Any]]:
         best_epoch = max(means, key=lambda e: means[e])
         rows.append({
             "alpha": alpha, "max_R": round(best.total_reward, 1),
-            "pct_max_R": round(100 * best.total_reward / bot_mean, 2),
+            "pct_max_R": round(100 * best.total_reward / bot_max, 2),
             "epoch_max_R": best.epoch, "max_mean_R": round(means[best_epoch], 1),
             "pct_max_mean_R": round(100 * means[best_epoch] / bot_mean, 2),
             "epoch_max_mean_R": best_epoch, "preset": base.preset,

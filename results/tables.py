@@ -2,13 +2,14 @@
 
     python results/tables.py            # prints the markdown tables, rewrites the PNGs
 
-Inputs (all in results/): ``mujoco_fig6.csv`` (Fig. 6) and ``racing_cpu_alpha0.25_seed0/
-metrics.csv`` (the default racing run). Missing inputs are skipped with a note.
+Inputs (all in results/): ``mujoco_fig6.csv`` (Fig. 6) and every ``racing_*_seed*/`` run folder
+(``metrics.csv`` + ``config.json``, copied from ``runs/``).
 """
 
 from __future__ import annotations
 
 import csv
+import json
 from collections import defaultdict
 from pathlib import Path
 
@@ -72,11 +73,13 @@ def racing_table(run: Path) -> str:
     means = {e: np.mean([r.total_reward for r in tests if r.epoch == e])
              for e in {r.epoch for r in tests}}
     e_best = max(means, key=lambda e: means[e])
-    out += ["", f"max_R {best.total_reward:.0f} ({100 * best.total_reward / bot_mean:.2f}% of "
-            f"the bot, epoch {best.epoch}); max_mean_R {means[e_best]:.0f} "
+    bot_max = max(r.total_reward for r in bot)
+    out += ["", f"max_R {best.total_reward:.0f} ({100 * best.total_reward / bot_max:.2f}% of "
+            f"the bot's best, epoch {best.epoch}); max_mean_R {means[e_best]:.0f} "
             f"({100 * means[e_best] / bot_mean:.2f}%, epoch {e_best})"]
-    plot_epochs(run / "fig3.png", {"alpha=0.25": tests}, bot,
-                title="RegQRacing-v0 (default), preset cpu, seed 0")
+    cfg = json.loads((run / "config.json").read_text())
+    plot_epochs(run / "fig3.png", {f"alpha={cfg['alpha']:g}": tests}, bot,
+                title=f"RegQRacing-v0 ({cfg['track']}), preset {cfg['preset']}, seed {cfg['seed']}")
     return "\n".join(out)
 
 
@@ -84,9 +87,9 @@ def main() -> None:
     fig6 = HERE / "mujoco_fig6.csv"
     print("## MuJoCo (Fig. 6)\n")
     print(mujoco_table(fig6) if fig6.exists() else f"({fig6} missing)")
-    run = HERE / "racing_cpu_alpha0.25_seed0"
-    print("\n## Racing, default run\n")
-    print(racing_table(run) if (run / "metrics.csv").exists() else f"({run} missing)")
+    for run in sorted(HERE.glob("racing_*_seed*")):
+        print(f"\n## Racing, {run.name}\n")
+        print(racing_table(run))
 
 
 if __name__ == "__main__":

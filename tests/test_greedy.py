@@ -45,7 +45,7 @@ def test_tiny_pipeline_writes_every_result(tmp_path):
         assert key in saved and saved[key] == summary[key]
     best = max(float(r["total_reward"]) for r in rows[1:])
     assert saved["max_R"] == pytest.approx(best)
-    assert saved["pct_max_R"] == pytest.approx(100 * best / saved["bot_mean_return"])
+    assert saved["pct_max_R"] == pytest.approx(100 * best / saved["bot_max_return"])
     assert saved["samples"] == 3 * 2 * 15
     assert json.loads((run / "config.json").read_text())["epochs"] == 2
 
