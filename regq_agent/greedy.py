@@ -143,7 +143,8 @@ def finetune_features(
     cfg: RacingConfig, net: FeatureNet, data: dict[str, NDArray[Any]], gen: torch.Generator
 ) -> dict[str, float]:
     """Fit ``net(frame) -> reference action`` with loss (7); 10% of frames held out."""
-    frames, labels = data["frames"], torch.from_numpy(data["labels"])
+    device = net.head.weight.device
+    frames, labels = data["frames"], torch.from_numpy(data["labels"]).to(device)
     n = len(frames)
     perm = torch.randperm(n, generator=gen).numpy()
     n_val = max(1, n // 10)
@@ -189,8 +190,8 @@ def pretrain_actor(
     gen: torch.Generator,
 ) -> dict[str, float]:
     """Loss (7) with momentum SGD; the actor ends as the moving average of its parameters."""
-    labels = torch.from_numpy(data["labels"])
-    prev = torch.from_numpy(previous_index(data["is_first"]))
+    labels = torch.from_numpy(data["labels"]).to(feats.device)
+    prev = torch.from_numpy(previous_index(data["is_first"])).to(feats.device)
     opt = torch.optim.SGD(actor.parameters(), lr=cfg.supervised_lr,
                           momentum=cfg.supervised_momentum)
     ema = copy.deepcopy(actor)
@@ -198,7 +199,7 @@ def pretrain_actor(
     losses = []
     bar = tqdm(range(cfg.pretrain_steps), desc="actor pretraining", unit="step")
     for _ in bar:
-        idx = torch.randint(n, (cfg.batch_size,), generator=gen)
+        idx = torch.randint(n, (cfg.batch_size,), generator=gen).to(feats.device)
         loss = supervised_loss(actor(feats[idx], feats[prev[idx]]), labels[idx],
                                cfg.supervised_eps)
         opt.zero_grad(set_to_none=True)
@@ -233,7 +234,7 @@ def run_test_episodes(
     prev_feats = feats
     d = envs[0].action_space.shape[0]
     all_feats = torch.empty((steps + 1, n, feats.shape[1]), dtype=torch.float16)
-    all_feats[0] = feats
+    all_feats[0] = feats.cpu()
     actions = np.empty((steps, n, d), dtype=np.float32)
     ref_actions = np.empty((steps, n, d), dtype=np.float32)
     rewards = np.zeros((steps, n), dtype=np.float32)
@@ -241,7 +242,7 @@ def run_test_episodes(
     actor.eval()
     for t in tqdm(range(steps), desc=f"epoch {epoch} test episodes", unit="step", leave=False):
         with torch.no_grad():
-            a = actor(feats, prev_feats).numpy()
+            a = actor(feats, prev_feats).cpu().numpy()
         actions[t], ref_actions[t] = a, refs
         for k, env in enumerate(envs):
             o, r, _, _, infos[k] = env.step(a[k])
@@ -249,7 +250,7 @@ def run_test_episodes(
             rewards[t, k] = r
             refs[k] = infos[k]["reference_action"]
         prev_feats, feats = feats, net.features(obs)
-        all_feats[t + 1] = feats
+        all_feats[t + 1] = feats.cpu()
     actor.train()
     results = []
     for k in range(n):
@@ -404,11 +405,13 @@ def train(cfg: RacingConfig, out: Path, resume: bool = False,
 
     net = FeatureNet(1, input_size=cfg.feature_input_size,
                      feature_dim=cfg.feature_dim)
-    actor = Actor(cfg.feature_dim, 1, cfg.actor_hidden)
-    critic = Critic(cfg.feature_dim, 1, cfg.critic_hidden)
+    device = resolve_device(cfg.device)
+    net.to(device)
+    actor = Actor(cfg.feature_dim, 1, cfg.actor_hidden).to(device)
+    critic = Critic(cfg.feature_dim, 1, cfg.critic_hidden).to(device)
     critic_opt = torch.optim.Adam(critic.parameters(), lr=cfg.critic_lr, fused=True)
     actor_opt = torch.optim.Adam(actor.parameters(), lr=cfg.actor_lr, fused=True)
-    buffer = FeatureReplayBuffer(cfg.replay_capacity, cfg.feature_dim, 1)
+    buffer = FeatureReplayBuffer(cfg.replay_capacity, cfg.feature_dim, 1, device=device)
     gen = torch.Generator().manual_seed(cfg.seed)
     state: dict[str, Any] = {"stage": "start", "epoch": 0, "bot": [], "tests": [],
                              "timings": {}, "stage_info": {}}
@@ -540,6 +543,13 @@ def train(cfg: RacingConfig, out: Path, resume: bool = False,
         tqdm.write(f"epoch {epoch}: mean test reward {entry['mean_reward']:.0f} "
                    f"({100 * entry['mean_reward'] / summary['bot_mean_return']:.1f}% of the bot)")
     return publish()
+
+
+def resolve_device(name: str) -> torch.device:
+    """``"auto"``: CUDA when available, else the CPU; otherwise the named torch device."""
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    return torch.device(name)
 
 
 def _rows(rows: list[dict[str, Any]]) -> list[EpisodeResult]:
