@@ -560,8 +560,10 @@ def check_compatible(cfg: RacingConfig, other: RacingConfig, source: Path, same_
     """Refuse to resume (or initialise) from a checkpoint made with another configuration."""
     mine, theirs = to_dict(cfg), to_dict(other)
     free = {"epochs", "stop_after_pretrain", "torch_threads"}
-    if not same_run:
-        free |= {"alpha", "n_gd_update_critic", "n_gd_update_actor", "actor_lr", "critic_lr"}
+    if not same_run:  # --init-from: fields read only by the epochs (stage 5) may differ
+        free |= {"alpha", "rho_eps", "boundary_augmentation", "n_gd_update_critic",
+                 "n_gd_update_actor", "actor_lr", "critic_lr", "gamma", "reward_scale",
+                 "replay_capacity", "critic_hidden", "n_testing_episodes"}
     diff = sorted(k for k in mine if k not in free and mine[k] != theirs.get(k))
     if diff:
         raise ValueError(f"checkpoint {source} was made with another configuration "
