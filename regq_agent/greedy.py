@@ -355,6 +355,15 @@ def summarise(cfg: RacingConfig, bot: list[EpisodeResult], tests: list[EpisodeRe
     return summary
 
 
+def read_metrics(run: Path) -> tuple[list[EpisodeResult], list[EpisodeResult]]:
+    """A run's ``metrics.csv`` as (bot episodes, test episodes)."""
+    with (Path(run) / "metrics.csv").open() as f:
+        rows = [EpisodeResult(int(r["epoch"]), int(r["episode"]), int(r["seed"]),
+                              float(r["total_reward"]), int(r["steps"]), int(r["recoveries"]),
+                              int(r["laps"])) for r in csv.DictReader(f)]
+    return [r for r in rows if r.epoch < 0], [r for r in rows if r.epoch >= 0]
+
+
 def write_results(out: Path, cfg: RacingConfig, bot: list[EpisodeResult],
                   tests: list[EpisodeResult], timings: dict[str, float],
                   stage_info: dict[str, Any] | None = None) -> dict[str, Any]:

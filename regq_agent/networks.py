@@ -48,6 +48,13 @@ def _check_input(name: str, x: Tensor, width: int, batch: int | None = None) -> 
         raise ValueError(f"{name} has batch size {x.shape[0]}, expected {batch}")
 
 
+def _check_dims(feature_dim: int, action_dim: int) -> None:
+    if feature_dim < 1 or action_dim < 1:
+        raise ValueError(
+            f"feature_dim and action_dim must be >= 1, got {feature_dim}, {action_dim}"
+        )
+
+
 def _check_widths(hidden: Sequence[int]) -> tuple[int, ...]:
     widths = tuple(int(h) for h in hidden)
     if not widths or any(h < 1 for h in widths):
@@ -88,10 +95,7 @@ class Actor(nn.Module):
         hidden: Sequence[int] = PAPER_ACTOR_HIDDEN,
     ) -> None:
         super().__init__()
-        if feature_dim < 1 or action_dim < 1:
-            raise ValueError(
-                f"feature_dim and action_dim must be >= 1, got {feature_dim}, {action_dim}"
-            )
+        _check_dims(feature_dim, action_dim)
         self.feature_dim = feature_dim
         self.action_dim = action_dim
         self.hidden = _check_widths(hidden)
@@ -125,10 +129,7 @@ class Critic(nn.Module):
         hidden: Sequence[int] = PAPER_CRITIC_HIDDEN,
     ) -> None:
         super().__init__()
-        if feature_dim < 1 or action_dim < 1:
-            raise ValueError(
-                f"feature_dim and action_dim must be >= 1, got {feature_dim}, {action_dim}"
-            )
+        _check_dims(feature_dim, action_dim)
         self.feature_dim = feature_dim
         self.action_dim = action_dim
         self.hidden = _check_widths(hidden)

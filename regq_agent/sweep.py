@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from regq_agent.config import PRESETS, RacingConfig, add_config_arguments, config_from_args
-from regq_agent.greedy import CHECKPOINT, EpisodeResult
+from regq_agent.greedy import CHECKPOINT, EpisodeResult, read_metrics
 
 DEFAULT_ALPHAS = (100.0, 0.25, 0.1, 0.05, 0.01, 0.0)
 SWEEP_COLUMNS = ("alpha", "max_R", "pct_max_R", "epoch_max_R", "max_mean_R", "pct_max_mean_R",
@@ -107,14 +107,6 @@ def sweep(base: RacingConfig, alphas: Sequence[float], seeds: Sequence[int], out
     return aggregate(out, table)
 
 
-def _read_metrics(run: Path) -> tuple[list[EpisodeResult], list[EpisodeResult]]:
-    with (run / "metrics.csv").open() as f:
-        rows = [EpisodeResult(int(r["epoch"]), int(r["episode"]), int(r["seed"]),
-                              float(r["total_reward"]), int(r["steps"]), int(r["recoveries"]),
-                              int(r["laps"])) for r in csv.DictReader(f)]
-    return [r for r in rows if r.epoch < 0], [r for r in rows if r.epoch >= 0]
-
-
 def aggregate(out: Path, table: Path | None = None) -> list[dict[str, Any]]:
     """Table III from the trials' metrics: per alpha, over every seed's test episodes.
 
@@ -132,7 +124,7 @@ def aggregate(out: Path, table: Path | None = None) -> list[dict[str, Any]]:
             run = trial_dir(out, alpha, seed)
             if not (run / "metrics.csv").exists():
                 continue
-            bot, t = _read_metrics(run)
+            bot, t = read_metrics(run)
             tests += t
             if alpha == spec["alphas"][0]:
                 bots += bot

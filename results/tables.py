@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from regq_agent.ddpg import plot_fig6, reference_mean_return
-from regq_agent.greedy import EpisodeResult
+from regq_agent.greedy import read_metrics
 from regq_agent.plots import plot_epochs
 
 HERE = Path(__file__).resolve().parent
@@ -53,11 +53,7 @@ def mujoco_table(path: Path, last_k: int = 3) -> str:
 
 def racing_table(run: Path) -> str:
     """Table II (bot) and Table III (this run) from a run's metrics.csv; rewrites its fig3."""
-    results = [EpisodeResult(int(r["epoch"]), int(r["episode"]), int(r["seed"]),
-                             float(r["total_reward"]), int(r["steps"]), int(r["recoveries"]),
-                             int(r["laps"])) for r in csv.DictReader((run / "metrics.csv").open())]
-    bot = [r for r in results if r.epoch < 0]
-    tests = [r for r in results if r.epoch >= 0]
+    bot, tests = read_metrics(run)
     bot_mean = float(np.mean([r.total_reward for r in bot]))
     out = ["Bot (Table II): " + ", ".join(f"{r.total_reward:.0f}" for r in bot)
            + f"; mean {bot_mean:.0f}, max {max(r.total_reward for r in bot):.0f}", "",
