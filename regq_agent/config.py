@@ -68,6 +68,12 @@ class RacingConfig:
     # --- environment -------------------------------------------------------------------------
     track: str = _f("default", "track name in assets/tracks or path to a track file")
     image_size: int = _f(96, "env observation side in pixels (square RGB frames)")
+    steer_range: float = _f(
+        1.0, "fraction of full lock the agent's action +-1 means (paper: the whole lock)"
+    )
+    bot_steer_limit: float = _f(
+        0.25, "fraction of full lock the bot (reference and baseline) may use (paper: 0.25)"
+    )
     feature_input_size: int = _f(96, "side frames are resized to for GoogLeNet (>= 15)")
     n_bot_episodes: int = _f(5, "episodes of the bot baseline (Table II: 5)")
 
@@ -75,7 +81,11 @@ class RacingConfig:
     dataset_size: int = _f(3000, "supervised dataset states driven by the bot (paper: a few 1000)")
     dataset_episode_steps: int = _f(3000, "episode length while collecting the dataset")
     dataset_steer_noise: float = _f(
-        0.1, "std of Gaussian noise on the bot's executed steering while recording (not in paper)"
+        0.025, "std of Gaussian noise on the bot's executed steering while recording, action "
+        "units (0.025 of the whole lock = 1.1 deg; not in the paper)"
+    )
+    dataset_noise_corr_s: float = _f(
+        0.0, "correlation time of that noise (Ornstein-Uhlenbeck), seconds; 0: white noise"
     )
     finetune_epochs: int = _f(
         3, "feature-network fine-tuning epochs over the dataset (not in paper)"
@@ -155,11 +165,15 @@ class RacingConfig:
             v = getattr(self, name)
             if not isinstance(v, int | float) or not v > 0:
                 problems.append(f"{name} must be > 0, got {v!r}")
+        for name in ("steer_range", "bot_steer_limit"):
+            v = getattr(self, name)
+            if not isinstance(v, int | float) or not 0 < v <= 1:
+                problems.append(f"{name} must be in (0, 1] (a fraction of full lock), got {v!r}")
         for name in ("supervised_momentum", "soft_update", "gamma"):
             v = getattr(self, name)
             if not isinstance(v, int | float) or not 0 <= v <= 1:
                 problems.append(f"{name} must be in [0, 1], got {v!r}")
-        for name in ("alpha", "dataset_steer_noise"):
+        for name in ("alpha", "dataset_steer_noise", "dataset_noise_corr_s"):
             v = getattr(self, name)
             if not isinstance(v, int | float) or v < 0:
                 problems.append(f"{name} must be >= 0, got {v!r}")

@@ -80,6 +80,8 @@ from regq_agent.losses import (
     exponential_decay,
     td_target,
 )
+from regq_agent.fastgrad import FastDDPGUpdate
+from regq_agent.fastgrad import supports as fast_update_supports
 from regq_agent.networks import MLPActor, MLPCritic
 
 __all__ = [
@@ -161,6 +163,8 @@ class DDPGConfig:
     """env steps per cycle (Baselines nb_rollout_steps)"""
     train_steps: int = 50
     """gradient steps per cycle (Baselines nb_train_steps)"""
+    fast_update: bool = True
+    """hand-written gradients (regq_agent.fastgrad) where the nets allow; false: autograd"""
     buffer_size: int = 1_000_000
     """replay capacity in transitions"""
     normalize_observations: bool = True
@@ -501,6 +505,66 @@ def _param_noise_(actor: nn.Module, source: nn.Module, stddev: float,
                 p.add_(torch.randn(p.shape, generator=generator), alpha=stddev)
 
 
+class AutogradDDPGUpdate:
+    """One DDPG update (critic and actor together) with autograd: the reference arithmetic.
+
+    ``update(obs, action, ref_action, reward, next_obs, done, alpha)`` takes a batch with
+    normalised observations ``(B, O)``, actions ``(B, d)`` in ``[-1, 1]``, rewards and done flags
+    ``(B,)``, steps the optimizer and the target networks, and returns the losses as scalar
+    tensors (``critic_loss``, ``q_pi`` = mean ``Q(x, pi(x))``, ``reg`` = the regulariser).
+    ``regq_agent.fastgrad.FastDDPGUpdate`` computes the same without autograd.
+    """
+
+    def __init__(self, actor: nn.Module, critic: nn.Module, actor_target: nn.Module,
+                 critic_target: nn.Module, optimizer: torch.optim.Optimizer, gamma: float,
+                 tau: float) -> None:
+        self.actor, self.critic = actor, critic
+        self.actor_target, self.critic_target = actor_target, critic_target
+        self.optimizer, self.gamma, self.tau = optimizer, gamma, tau
+        self.critic_params = list(critic.parameters())
+        self.target_params = [*actor_target.parameters(), *critic_target.parameters()]
+        self.online_params = [*actor.parameters(), *critic.parameters()]
+
+    def __call__(self, obs: Tensor, action: Tensor, ref_action: Tensor, reward: Tensor,
+                 next_obs: Tensor, done: Tensor, alpha: float, losses: bool = True
+                 ) -> dict[str, Tensor]:
+        actor, critic, n = self.actor, self.critic, obs.shape[0]
+        # ---- TD target: y = r + gamma * (1 - terminated) * Q'(x', pi'(x')) ----
+        with torch.no_grad():
+            q_next = self.critic_target(next_obs, self.actor_target(next_obs))
+        y = td_target(reward, q_next, self.gamma, done)
+
+        # ---- critic loss (eq. 6): mean (Q(x, c) - y)^2 ----
+        critic_loss = critic_td_loss(critic(obs, action), y)
+
+        # ---- regularised actor loss (eq. 4, MuJoCo form): Q(x, pi) - alpha w ||pi - ref||^2,
+        # w = max(0, Q(x, ref)). The critic is frozen here so this loss moves only the actor;
+        # like Baselines, both gradients come from the same (pre-update) critic.
+        for p in self.critic_params:
+            p.requires_grad_(False)
+        pi = actor(obs)
+        if alpha > 0:  # Q(x, pi) and Q(x, ref) in one critic call
+            q_both = critic(torch.cat([obs, obs]), torch.cat([pi, ref_action]))
+            q_pi, q_ref = q_both[:n], q_both[n:]
+        else:
+            q_pi = critic(obs, pi)
+            q_ref = q_pi.detach()
+        for p in self.critic_params:
+            p.requires_grad_(True)
+        actor_loss = ddpg_regularised_actor_loss(q_pi, q_ref, pi, ref_action, alpha)
+
+        self.optimizer.zero_grad(set_to_none=True)
+        (critic_loss + actor_loss).backward()
+        self.optimizer.step()
+
+        # ---- soft target update: theta' <- (1 - tau) theta' + tau theta ----
+        with torch.no_grad():
+            torch._foreach_lerp_(self.target_params, self.online_params, self.tau)
+        q_pi_mean = q_pi.detach().mean()
+        return {"critic_loss": critic_loss.detach(), "q_pi": q_pi_mean,
+                "reg": actor_loss.detach() + q_pi_mean}
+
+
 def train(cfg: DDPGConfig, command: str | None = None) -> dict[str, Any]:
     """Run (or resume) one regularised-DDPG training; see the module docstring.
 
@@ -553,9 +617,9 @@ def train(cfg: DDPGConfig, command: str | None = None) -> dict[str, Any]:
         {"params": hidden_kernels, "lr": cfg.critic_lr, "weight_decay": cfg.critic_l2_reg},
         {"params": critic_rest, "lr": cfg.critic_lr},
     ], fused=True)
-    critic_params = list(critic.parameters())
-    target_params = [*actor_target.parameters(), *critic_target.parameters()]
-    online_params = [*actor.parameters(), *critic.parameters()]
+    nets = (actor, critic, actor_target, critic_target, optimizer, cfg.gamma, cfg.tau)
+    update = (FastDDPGUpdate(*nets) if cfg.fast_update and fast_update_supports(actor, critic)
+              else AutogradDDPGUpdate(*nets))
 
     # ---- exploration noise, RNGs, replay, observation normaliser ----
     noise_kind, _, noise_scale = cfg.noise.partition("_")
@@ -721,41 +785,18 @@ def train(cfg: DDPGConfig, command: str | None = None) -> dict[str, Any]:
         # ---- train: updates / env steps kept at train_steps / rollout_steps ----
         alpha = alpha_at(cfg, step)
         n_updates = step * cfg.train_steps // cfg.rollout_steps - updates_done
+        # the replay does not change while training, so the phase's batches are drawn (and
+        # normalised) at once: the same uniform sampling, without per-update overhead
+        bs = cfg.batch_size
+        if n_updates > 0:
+            block = replay.sample(n_updates * bs, gen)
+            all_obs, all_next = normalise(block.obs), normalise(block.next_obs)
         for k in range(n_updates):
-            batch = replay.sample(cfg.batch_size, gen)
-            b_obs, b_next = normalise(batch.obs), normalise(batch.next_obs)
-
-            # ---- TD target: y = r + gamma * (1 - terminated) * Q'(x', pi'(x')) ----
-            with torch.no_grad():
-                q_next = critic_target(b_next, actor_target(b_next))
-            y = td_target(batch.reward, q_next, cfg.gamma, batch.done)
-
-            # ---- critic loss (eq. 6): mean (Q(x, c) - y)^2 ----
-            critic_loss = critic_td_loss(critic(b_obs, batch.action), y)
-
-            # ---- regularised actor loss (eq. 4, MuJoCo form): Q(x, pi) - alpha w ||pi - ref||^2,
-            # w = max(0, Q(x, ref)). The critic is frozen here so this loss moves only the actor;
-            # like Baselines, both gradients come from the same (pre-update) critic.
-            for p in critic_params:
-                p.requires_grad_(False)
-            pi = actor(b_obs)
-            if alpha > 0:  # Q(x, pi) and Q(x, ref) in one critic call
-                q_both = critic(torch.cat([b_obs, b_obs]), torch.cat([pi, batch.ref_action]))
-                q_pi, q_ref = q_both[:cfg.batch_size], q_both[cfg.batch_size:]
-            else:
-                q_pi = critic(b_obs, pi)
-                q_ref = q_pi.detach()
-            for p in critic_params:
-                p.requires_grad_(True)
-            actor_loss = ddpg_regularised_actor_loss(q_pi, q_ref, pi, batch.ref_action, alpha)
-
-            optimizer.zero_grad(set_to_none=True)
-            (critic_loss + actor_loss).backward()
-            optimizer.step()
-
-            # ---- soft target update: theta' <- (1 - tau) theta' + tau theta ----
-            with torch.no_grad():
-                torch._foreach_lerp_(target_params, online_params, cfg.tau)
+            rows = slice(k * bs, (k + 1) * bs)
+            b_obs = all_obs[rows]
+            losses = update(b_obs, block.action[rows], block.ref_action[rows],
+                            block.reward[rows], all_next[rows], block.done[rows], alpha,
+                            losses=k == n_updates - 1)  # only the last update's are logged
 
             # ---- adaptive parameter noise (Baselines AdaptiveParamNoiseSpec, factor 1.01) ----
             if noise_kind == "adaptive-param" and \
@@ -766,9 +807,8 @@ def train(cfg: DDPGConfig, command: str | None = None) -> dict[str, Any]:
                 param_noise_stddev *= 1 / 1.01 if distance > sigma else 1.01
         if n_updates > 0:
             updates_done += n_updates
-            q_pi_mean = q_pi.detach().mean()
-            logs = {"losses/critic": critic_loss.item(), "losses/actor_q": -q_pi_mean.item(),
-                    "losses/reg": (actor_loss.detach() + q_pi_mean).item()}
+            logs = {"losses/critic": losses["critic_loss"].item(),
+                    "losses/actor_q": -losses["q_pi"].item(), "losses/reg": losses["reg"].item()}
             if writer is not None:
                 for key, value in logs.items():
                     writer.add_scalar(key, value, step)

@@ -78,8 +78,15 @@ class EpisodeResult:
 # environment glue
 # ----------------------------------------------------------------------------------------------
 def make_env(cfg: RacingConfig, steps: int | None = None, track: str | None = None) -> gym.Env:
-    """The racing env of a run: steering-only control, as in the paper."""
+    """The racing env of a run: steering-only control, as in the paper.
+
+    As in the paper the agent's action +-1 spans ``steer_range`` of the lock (the whole lock by
+    default) and the bot is clipped to ``bot_steer_limit`` (a quarter): the boundary samples
+    ``Q(x, +-1) = 0`` of the critic then lie outside the bot's range, never on its saturated
+    steering.
+    """
     return gym.make("RegQRacing-v0", track=track or cfg.track, obs_size=cfg.image_size,
+                    steer_range=cfg.steer_range, bot_steer_limit=cfg.bot_steer_limit,
                     max_episode_steps=steps or cfg.l_testing_episodes)
 
 
@@ -100,12 +107,28 @@ def run_bot_episodes(cfg: RacingConfig) -> list[EpisodeResult]:
     return results
 
 
+def steering_noise(rng: np.random.Generator, n: int, d: int, sigma: float, corr_s: float,
+                   dt_s: float = 0.05) -> NDArray[np.float64]:
+    """``(n, d)`` Ornstein-Uhlenbeck noise at ``dt_s`` steps: stationary std ``sigma``, lag-k
+    autocorrelation ``exp(-k dt / corr_s)``; ``corr_s = 0`` gives white Gaussian noise."""
+    decay = math.exp(-dt_s / corr_s) if corr_s > 0 else 0.0
+    shocks = rng.normal(0.0, sigma, size=(n, d))
+    out = np.empty((n, d))
+    x = shocks[0]
+    scale = math.sqrt(1.0 - decay * decay)
+    for t in range(n):  # x <- decay x + sqrt(1 - decay^2) shock keeps the std at sigma
+        out[t] = x = x if t == 0 else decay * x + scale * shocks[t]
+    return out
+
+
 def collect_dataset(cfg: RacingConfig) -> dict[str, NDArray[Any]]:
     """Drive with the bot (plus steering noise) and record frames and reference actions.
 
-    The executed steering is the bot's plus Gaussian noise of ``dataset_steer_noise`` (so the
-    dataset shows the bot's corrections from off-line states); the label is always the bot's
-    action in the recorded state.
+    The executed steering is the bot's plus noise, an Ornstein-Uhlenbeck process of stationary
+    std ``dataset_steer_noise`` and correlation time ``dataset_noise_corr_s`` (0: white noise),
+    so the car drifts off the racing line for a while and the dataset shows the bot's
+    corrections from there, the states a learning actor visits (the idea of DART, Laskey et
+    al. 2017); the label is always the bot's action in the recorded state.
 
     Returns:
         ``frames`` (N, H, W, 3) uint8, ``labels`` (N, d) float32, ``is_first`` (N,) bool.
@@ -118,11 +141,12 @@ def collect_dataset(cfg: RacingConfig) -> dict[str, NDArray[Any]]:
     is_first = np.zeros(n, dtype=bool)
     obs, info = env.reset(seed=cfg.seed + 10_000)
     is_first[0] = True
+    noise = steering_noise(rng, n, labels.shape[1], cfg.dataset_steer_noise,
+                           cfg.dataset_noise_corr_s)
     for t in tqdm(range(n), desc="dataset", unit="step"):
         frames[t] = obs
         labels[t] = info["reference_action"]
-        noise = rng.normal(0.0, cfg.dataset_steer_noise, size=labels[t].shape)
-        action = np.clip(labels[t] + noise, -1.0, 1.0).astype(np.float32)
+        action = np.clip(labels[t] + noise[t], -1.0, 1.0).astype(np.float32)
         obs, _, terminated, truncated, info = env.step(action)
         if (terminated or truncated) and t + 1 < n:
             obs, info = env.reset(seed=cfg.seed + 10_001 + t)

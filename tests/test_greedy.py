@@ -118,3 +118,12 @@ def test_cli_smoke_and_evaluate(tmp_path, capsys):
     assert main(["evaluate", "--run", str(out), "--track", "technical", "--steps", "10",
                  "--video", str(video)]) == 0
     assert video.stat().st_size > 0
+
+
+@pytest.mark.parametrize("corr_s", [0.0, 1.0])
+def test_steering_noise_has_the_stated_std_and_correlation(corr_s):
+    x = greedy.steering_noise(np.random.default_rng(0), 40_000, 1, sigma=0.04, corr_s=corr_s)[:, 0]
+    assert x.std() == pytest.approx(0.04, rel=0.08)
+    lag1 = np.corrcoef(x[:-1], x[1:])[0, 1]
+    expected = np.exp(-0.05 / corr_s) if corr_s else 0.0
+    assert lag1 == pytest.approx(expected, abs=0.02)

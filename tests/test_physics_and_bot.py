@@ -8,7 +8,7 @@ import numpy as np
 import pymunk
 import pytest
 
-from regq_envs.racing.bot import SimplixBot, racing_line_offsets, speed_profile
+from regq_envs.racing.bot import CarState, SimplixBot, racing_line_offsets, speed_profile
 from regq_envs.racing.car import GRAVITY_MPS2, Car, CarSpec
 from regq_envs.racing.env import RegQRacing
 from regq_envs.racing.track import Track
@@ -113,3 +113,28 @@ def test_bot_is_good_not_optimal():
     t_fast, rec_fast = lap_time(replace(base, grip_fraction=0.95, brake_decel_mps2=10.0))
     assert rec_ref == 0 and rec_fast == 0
     assert t_fast < t_ref - 1.0
+
+
+def test_bot_off_its_line_asks_for_no_more_than_the_tyres_can_give():
+    """Far off the racing line at speed, the pursuit curvature is capped at mu g / v^2: the
+    wheel angle stays near the grip limit's instead of full lock (sane labels off the line)."""
+    env = RegQRacing(steer_range=1.0)
+    env.reset(seed=0)
+    bot, track, spec = env.bot, env.track, env.car_spec
+    i = 200
+    x, y = track.xy[i]
+    heading = math.atan2(*(track.xy[i + 1] - track.xy[i])[::-1])
+    normal = np.array([-math.sin(heading), math.cos(heading)])
+    speed = 30.0
+    for side in (-1.0, 1.0):
+        px, py = np.array([x, y]) + side * 5.0 * normal
+        state = CarState(px, py, heading, speed * math.cos(heading), speed * math.sin(heading), i)
+        steer = bot.act(state)[0]
+        k_max = spec.tyre_mu * GRAVITY_MPS2 / speed**2
+        delta_max = math.atan(spec.wheelbase_m * k_max) + bot._understeer_rad_per_mps2 * (
+            speed**2 * k_max)
+        p = bot.params  # plus the (speed-faded) offset correction, at most for 5 m + half width
+        delta_max += p.offset_gain_rad_per_m * (p.offset_fade_mps / speed) ** 2 * (
+            5.0 + track.width[i] / 2)
+        assert abs(steer) * math.radians(spec.steer_lock_deg) <= delta_max + 1e-3
+        assert np.sign(steer) == -side  # back towards the line

@@ -135,7 +135,8 @@ def test_out_of_range_actions_are_clipped():
 @pytest.mark.parametrize("kwargs", [
     {"control": "throttle"}, {"obs_type": "rgb"}, {"steer_range": 0.0}, {"steer_range": 1.5},
     {"obs_size": 4}, {"obs_size": (96,)}, {"view_m": -1.0}, {"render_mode": "human"},
-    {"physics_substeps": 0}, {"track": "procedural:abc"},
+    {"physics_substeps": 0}, {"track": "procedural:abc"}, {"bot_steer_limit": 0.0},
+    {"bot_steer_limit": 1.5},
 ])
 def test_bad_constructor_arguments(kwargs):
     with pytest.raises(ValueError):
@@ -159,6 +160,25 @@ def test_car_steered_into_wall_is_recovered_onto_track():
     for _ in range(200):
         _, _, _, _, info = env.step(info["reference_action"])
     assert info["recoveries"] == 1 and info["speed_mps"] > 10.0
+
+
+def test_paper_steering_setting_drives_the_bot_identically():
+    """steer_range=1 with the bot clipped to a quarter of the lock (the paper's setting) is the
+    default env in other action units: same car motion, reference actions divided by 4."""
+    quarter = gym.make("RegQRacing-v0", max_episode_steps=400)
+    full = gym.make("RegQRacing-v0", steer_range=1.0, bot_steer_limit=0.25, max_episode_steps=400)
+    _, info_q = quarter.reset(seed=3)
+    _, info_f = full.reset(seed=3)
+    saturated = 0
+    for _ in range(400):
+        ref_q, ref_f = info_q["reference_action"], info_f["reference_action"]
+        np.testing.assert_allclose(ref_f, ref_q * 0.25, rtol=1e-5, atol=1e-7)
+        assert np.all(np.abs(ref_f) <= 0.25 + 1e-7)
+        saturated += int(abs(ref_q[0]) > 0.999)
+        _, r_q, *_, info_q = quarter.step(ref_q)
+        _, r_f, *_, info_f = full.step(ref_f)
+        assert r_f == pytest.approx(r_q, rel=1e-5)
+    assert saturated > 0, "the start should saturate the bot's steering at least once"
 
 
 @pytest.mark.parametrize("track", ["default", "technical", "flowing"])

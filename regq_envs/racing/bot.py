@@ -52,6 +52,10 @@ class BotParams:
     """How far ahead (in seconds of travel) the speed controller reads the target speed."""
     pedal_gain_per_mps: float = 0.6
     """Pedal command per m/s of speed error (positive throttle, negative brake)."""
+    pursuit_grip_factor: float = 1.0
+    """The pursuit curvature is capped at ``factor * mu * g / v^2``: off the line the bot turns
+    back at the tyres' limit instead of asking for a wheel angle no tyre can follow (such labels
+    would teach an imitating actor to steer far too hard)."""
 
 
 @dataclass(frozen=True)
@@ -144,6 +148,10 @@ class SimplixBot:
         steer_range: fraction of full lock that action +-1 means (the paper's bot: 0.25).
         control: ``"steer"`` (action = [steer]) or ``"steer_pedals"`` (action = [steer, pedal]).
         params: tuning.
+        steer_limit: fraction of full lock the bot itself may use (``None``: ``steer_range``,
+            i.e. its steering saturates at action +-1). The paper's setting is an agent with the
+            whole lock (``steer_range=1``) and a bot clipped to a quarter (``steer_limit=0.25``),
+            so the bot's saturated steering is +-0.25 in action units.
     """
 
     def __init__(
@@ -153,7 +161,11 @@ class SimplixBot:
         steer_range: float = 0.25,
         control: str = "steer",
         params: BotParams | None = None,
+        steer_limit: float | None = None,
     ) -> None:
+        if steer_limit is not None and not 0 < steer_limit <= 1:
+            raise ValueError(f"steer_limit must be in (0, 1] (a fraction of full lock), "
+                             f"got {steer_limit!r}")
         self.track = track
         self.car = car
         self.steer_range = steer_range
@@ -167,6 +179,8 @@ class SimplixBot:
         self._off = self.offsets.tolist()
         self._v = self.target_speed.tolist()
         self._lock_rad = math.radians(car.steer_lock_deg) * steer_range
+        self.steer_limit = steer_range if steer_limit is None else min(steer_limit, steer_range)
+        self._max_steer = self.steer_limit / steer_range  # in action units, <= 1
         # understeer gradient of the bicycle model: m_front / C_front - m_rear / C_rear
         mass_front = car.mass_kg * car.rear_axle_m / car.wheelbase_m
         mass_rear = car.mass_kg * car.front_axle_m / car.wheelbase_m
@@ -189,6 +203,8 @@ class SimplixBot:
         left = -dx * sin_h + dy * cos_h
         dist2 = max(fwd * fwd + left * left, 1e-6)
         curvature = 2.0 * left / dist2
+        k_max = p.pursuit_grip_factor * car.tyre_mu * GRAVITY_MPS2 / max(speed * speed, 1e-6)
+        curvature = max(-k_max, min(k_max, curvature))
         # geometry, plus the extra wheel angle an understeering car needs at lateral accel v^2 k
         delta = math.atan(car.wheelbase_m * curvature)
         delta += self._understeer_rad_per_mps2 * speed * speed * curvature
@@ -196,7 +212,7 @@ class SimplixBot:
         # the offset term fades with speed: at speed a small wheel angle already turns hard
         fade = min(1.0, (p.offset_fade_mps / max(speed, 1e-3)) ** 2)
         delta -= p.offset_gain_rad_per_m * fade * (lateral - self._off[state.index])
-        steer = max(-1.0, min(1.0, delta / self._lock_rad))
+        steer = max(-self._max_steer, min(self._max_steer, delta / self._lock_rad))
         # speed controller reading the profile a little ahead
         k = (state.index + round((p.speed_lead_s * speed) / track.ds_m)) % n
         pedal = max(-1.0, min(1.0, p.pedal_gain_per_mps * (self._v[k] - speed)))

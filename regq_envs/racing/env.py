@@ -86,6 +86,7 @@ class RegQRacing(gym.Env[NDArray[Any], NDArray[np.float32]]):
     | car | str or path | ``"lynx220"`` | shipped car name or car file |
     | control | str | ``"steer"`` | ``"steer"`` or ``"steer_pedals"`` |
     | steer_range | float | 0.25 | fraction of full lock that action +-1 means, in (0, 1] |
+    | bot_steer_limit | float or None | None | fraction of full lock the bot uses (None: all of steer_range) |
     | obs_type | str | ``"pixels"`` | ``"pixels"`` or ``"state"`` |
     | obs_size | int or (h, w) | 96 | observation size in pixels |
     | view_m | float | 64.0 | width of the observed area, metres |
@@ -127,6 +128,7 @@ class RegQRacing(gym.Env[NDArray[Any], NDArray[np.float32]]):
         stuck_window_s: float = 3.0,
         stuck_speed_mps: float = 1.0,
         bot_params: BotParams | None = None,
+        bot_steer_limit: float | None = None,
     ) -> None:
         if control not in CONTROLS:
             raise ValueError(f"control must be one of {CONTROLS}, got {control!r}")
@@ -170,7 +172,8 @@ class RegQRacing(gym.Env[NDArray[Any], NDArray[np.float32]]):
             self.observation_space = spaces.Box(-high, high, dtype=np.float32)
             self._state_high = high
 
-        self.bot = SimplixBot(self.track, self.car_spec, self.steer_range, control, bot_params)
+        self.bot = SimplixBot(self.track, self.car_spec, self.steer_range, control, bot_params,
+                              bot_steer_limit)
         self._build_world()
         self._obs_size = size
         self._view_m = float(view_m)
