@@ -74,14 +74,14 @@ from torch import Tensor, nn
 
 from regq_agent.buffer import TransitionBuffer
 from regq_agent.checkpoint import load_checkpoint, save_checkpoint
+from regq_agent.fastgrad import FastDDPGUpdate
+from regq_agent.fastgrad import supports as fast_update_supports
 from regq_agent.losses import (
     critic_td_loss,
     ddpg_regularised_actor_loss,
     exponential_decay,
     td_target,
 )
-from regq_agent.fastgrad import FastDDPGUpdate
-from regq_agent.fastgrad import supports as fast_update_supports
 from regq_agent.networks import MLPActor, MLPCritic
 
 __all__ = [

@@ -88,9 +88,11 @@ def test_backward_matches_autograd_input_and_weight_gradients():
 
 
 def test_layer_norm_networks_use_autograd():
-    actor, critic = MLPActor(4, 2, (8,), layer_norm=True), MLPCritic(4, 2, (8,), layer_norm=True, action_layer=0)
+    actor = MLPActor(4, 2, (8,), layer_norm=True)
+    critic = MLPCritic(4, 2, (8,), layer_norm=True, action_layer=0)
     assert not supports(actor, critic)
-    assert supports(MLPActor(4, 2, (8,), layer_norm=False), MLPCritic(4, 2, (8,), layer_norm=False, action_layer=0))
+    plain = MLPCritic(4, 2, (8,), layer_norm=False, action_layer=0)
+    assert supports(MLPActor(4, 2, (8,), layer_norm=False), plain)
     opt = torch.optim.Adam([*actor.parameters(), *critic.parameters()])
     with pytest.raises(ValueError, match="layer norm"):
         FastDDPGUpdate(actor, critic, copy.deepcopy(actor), copy.deepcopy(critic), opt, 0.99, 0.01)

@@ -43,8 +43,10 @@ class RegQRacing(gym.Env[NDArray[Any], NDArray[np.float32]]):
     steers and the bot's speed controller works the pedals), or ``Box(-1, 1, (2,), float32)`` =
     ``[steer, pedal]`` with ``control="steer_pedals"`` (pedal > 0 throttle, < 0 brake). Steering
     +-1 means +-``steer_range`` of the 45 deg lock (0.25 by default, the paper's bot limit);
-    positive steers left. Finite actions outside [-1, 1] are clipped; NaN/inf actions and wrong
-    shapes raise ``ValueError``.
+    positive steers left. ``steer_range=1, bot_steer_limit=0.25`` is the paper's own setting:
+    the agent may use the whole lock while the bot (and so ``info["reference_action"]``) stays
+    within a quarter of it, i.e. within +-0.25 in action units. Finite actions outside [-1, 1]
+    are clipped; NaN/inf actions and wrong shapes raise ``ValueError``.
 
     ## Observation Space
     ``obs_type="pixels"`` (default): ``Box(0, 255, (H, W, 3), uint8)``, ``(96, 96)`` by default,
@@ -86,7 +88,7 @@ class RegQRacing(gym.Env[NDArray[Any], NDArray[np.float32]]):
     | car | str or path | ``"lynx220"`` | shipped car name or car file |
     | control | str | ``"steer"`` | ``"steer"`` or ``"steer_pedals"`` |
     | steer_range | float | 0.25 | fraction of full lock that action +-1 means, in (0, 1] |
-    | bot_steer_limit | float or None | None | fraction of full lock the bot uses (None: all of steer_range) |
+    | bot_steer_limit | float, None | None | share of full lock the bot uses (None: steer_range) |
     | obs_type | str | ``"pixels"`` | ``"pixels"`` or ``"state"`` |
     | obs_size | int or (h, w) | 96 | observation size in pixels |
     | view_m | float | 64.0 | width of the observed area, metres |
