@@ -29,6 +29,12 @@ evaluation runs ``--eval-episodes`` full episodes every ``--eval-every`` steps i
 steps per cycle. As in Baselines (one ``sess.run`` computes both gradients), actor and critic
 gradients come from the same pre-update critic and one optimiser step applies both.
 
+The update itself is written twice: ``AutogradDDPGUpdate`` below (autograd, the readable
+reference) and ``regq_agent.fastgrad.FastDDPGUpdate`` (hand-written backward passes for plain
+ReLU MLPs, the same numbers to float32 rounding, about twice as fast; the default where the
+networks allow, ``--no-fast-update`` switches it off). Each training phase draws its batches
+from the replay in one call (the buffer does not change while training).
+
 alpha schedules (``--alpha``): ``0``; a fixed float (default 0.1); ``decay`` =
 ``alpha0 * rate ** (t / period)`` with ``t`` the env step, defaults 1, 0.01, 20000. This reads the
 paper's "initial value of alpha is 1, decayed with the coefficient 0.01 every 20,000 timesteps"
