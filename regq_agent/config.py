@@ -11,7 +11,12 @@ Presets:
   "not in the paper" in the field help. Meant for a GPU.
 * ``cpu``: the default; Table I's networks, learning rates, gamma and 5 x 3000-step test
   episodes, with 1500 critic + 1500 actor steps per epoch (1/8 of Table I), 10 epochs and
-  rewards x 0.1 in the TD target (see ``_CPU``). Sized from measurements on the 2-core machine:
+  rewards x 0.1 in the TD target (see ``_CPU``). Its supervised stage differs from the paper's
+  because our feature network starts from scratch (no ImageNet weights can be fetched): 6000
+  bot frames instead of 3000, recorded while Ornstein-Uhlenbeck steering noise (std 1.8 deg,
+  1 s correlation) pushes the car off the racing line, so the dataset holds the off-line
+  states a learning actor visits (this lifted the pretrained actor from 81% to 87% of the bot
+  on seed 0). Sized from measurements on the 2-core machine:
   GoogLeNet 96x96 inference ~340 img/s at batch 5 and fine-tuning ~180 img/s; one fused-Adam
   step of the 2002/2005-wide nets at batch 64 ~35 ms with 2 threads (~65-100 ms with 1 thread
   while another job shares the cores). Measured with 1 thread next to another job: ~80 s of
@@ -78,14 +83,14 @@ class RacingConfig:
     n_bot_episodes: int = _f(5, "episodes of the bot baseline (Table II: 5)")
 
     # --- supervised stage --------------------------------------------------------------------
-    dataset_size: int = _f(3000, "supervised dataset states driven by the bot (paper: a few 1000)")
+    dataset_size: int = _f(6000, "supervised dataset states driven by the bot (paper: a few 1000)")
     dataset_episode_steps: int = _f(3000, "episode length while collecting the dataset")
     dataset_steer_noise: float = _f(
-        0.025, "std of Gaussian noise on the bot's executed steering while recording, action "
-        "units (0.025 of the whole lock = 1.1 deg; not in the paper)"
+        0.04, "std of Gaussian noise on the bot's executed steering while recording, action "
+        "units (0.04 of the whole lock = 1.8 deg; not in the paper)"
     )
     dataset_noise_corr_s: float = _f(
-        0.0, "correlation time of that noise (Ornstein-Uhlenbeck), seconds; 0: white noise"
+        1.0, "correlation time of that noise (Ornstein-Uhlenbeck), seconds; 0: white noise"
     )
     finetune_epochs: int = _f(
         3, "feature-network fine-tuning epochs over the dataset (not in paper)"

@@ -101,7 +101,11 @@ def sweep(base: RacingConfig, alphas: Sequence[float], seeds: Sequence[int], out
     out.mkdir(parents=True, exist_ok=True)
     (out / "sweep.json").write_text(json.dumps(
         {"alphas": list(alphas), "seeds": list(seeds), "base": base.to_dict()}, indent=2) + "\n")
-    _map(run_pretrained, [(base.replace(seed=s), out) for s in seeds], workers, ray_address)
+    # fewer seeds than workers: the pretraining jobs share the idle cores' threads
+    pre_threads = base.torch_threads * max(1, workers // max(1, len(seeds))) if (
+        ray_address is None) else base.torch_threads
+    _map(run_pretrained, [(base.replace(seed=s, torch_threads=pre_threads), out) for s in seeds],
+         min(workers, len(seeds)), ray_address)
     jobs = [(base.replace(alpha=float(a), seed=s), out) for s in seeds for a in alphas]
     _map(run_trial, jobs, workers, ray_address)
     return aggregate(out, table)
