@@ -2,8 +2,9 @@
 
     python results/tables.py            # prints the markdown tables, rewrites the PNGs
 
-Inputs (all in results/): ``mujoco_fig6.csv`` (Fig. 6) and every ``racing_*_seed*/`` run folder
-(``metrics.csv`` + ``config.json``, copied from ``runs/``).
+Inputs (all in results/): ``mujoco_fig6.csv`` (Fig. 6), every ``racing_*_seed*/`` run folder
+(``metrics.csv`` + ``config.json``, copied from ``runs/``) and the diagnostic runs in
+``racing_probes/`` (the same files; each folder's ``config.json`` is its whole command).
 """
 
 from __future__ import annotations
@@ -79,6 +80,29 @@ def racing_table(run: Path) -> str:
     return "\n".join(out)
 
 
+# fields that tell the probes apart, with the value runs made before the field existed
+PROBE_FIELDS = {"steer_range": 0.25, "dataset_size": None, "dataset_steer_noise": None,
+                "dataset_noise_corr_s": 0.0, "alpha": None, "actor_lr": None, "critic_lr": None,
+                "rho_eps": None, "n_gd_update_critic": None, "n_gd_update_actor": None}
+
+
+def probes_table(folder: Path) -> str:
+    """One row per diagnostic run: its distinguishing settings and each epoch's mean test
+    reward as % of the bot's mean (epoch 0 = the pretrained actor)."""
+    lines = ["| run | " + " | ".join(PROBE_FIELDS) + " | % of bot per epoch (0: pretrained) |",
+             "|---|" + "---:|" * len(PROBE_FIELDS) + "---|"]
+    for run in sorted(p for p in folder.iterdir() if (p / "metrics.csv").exists()):
+        cfg = json.loads((run / "config.json").read_text())
+        bot, tests = read_metrics(run)
+        bot_mean = float(np.mean([r.total_reward for r in bot]))
+        per_epoch = [100 * float(np.mean([r.total_reward for r in tests if r.epoch == e]))
+                     / bot_mean for e in sorted({r.epoch for r in tests})]
+        cells = [f"{cfg.get(k, default):g}" for k, default in PROBE_FIELDS.items()]
+        lines.append(f"| {run.name} | " + " | ".join(cells) + " | "
+                     + ", ".join(f"{v:.1f}" for v in per_epoch) + " |")
+    return "\n".join(lines)
+
+
 def main() -> None:
     fig6 = HERE / "mujoco_fig6.csv"
     print("## MuJoCo (Fig. 6)\n")
@@ -86,6 +110,9 @@ def main() -> None:
     for run in sorted(HERE.glob("racing_*_seed*")):
         print(f"\n## Racing, {run.name}\n")
         print(racing_table(run))
+    if (HERE / "racing_probes").is_dir():
+        print("\n## Racing, diagnostic runs (racing_probes/)\n")
+        print(probes_table(HERE / "racing_probes"))
 
 
 if __name__ == "__main__":
