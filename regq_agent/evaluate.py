@@ -11,7 +11,6 @@ from pathlib import Path
 from typing import Any
 
 import cv2
-import gymnasium as gym
 import numpy as np
 import torch
 from tqdm import tqdm
@@ -20,7 +19,7 @@ import regq_envs  # noqa: F401
 from regq_agent.checkpoint import load_checkpoint
 from regq_agent.config import RacingConfig, from_dict
 from regq_agent.features import FeatureNet
-from regq_agent.greedy import CHECKPOINT
+from regq_agent.greedy import CHECKPOINT, make_env
 from regq_agent.networks import Actor
 
 
@@ -51,8 +50,7 @@ def evaluate(
     cfg, net, actor, stage = load_policy(run)
     torch.set_num_threads(cfg.torch_threads)
     steps = steps or cfg.l_testing_episodes
-    env = gym.make("RegQRacing-v0", track=track or cfg.track, obs_size=cfg.image_size,
-                   max_episode_steps=steps, render_mode="rgb_array" if video else None)
+    env = make_env(cfg, steps=steps, track=track, render_mode="rgb_array" if video else None)
     writer = None
     if video is not None:
         Path(video).parent.mkdir(parents=True, exist_ok=True)

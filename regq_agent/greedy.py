@@ -77,7 +77,8 @@ class EpisodeResult:
 # ----------------------------------------------------------------------------------------------
 # environment glue
 # ----------------------------------------------------------------------------------------------
-def make_env(cfg: RacingConfig, steps: int | None = None, track: str | None = None) -> gym.Env:
+def make_env(cfg: RacingConfig, steps: int | None = None, track: str | None = None,
+             **env_kwargs: Any) -> gym.Env:
     """The racing env of a run: steering-only control, as in the paper.
 
     As in the paper the agent's action +-1 spans ``steer_range`` of the lock (the whole lock by
@@ -87,7 +88,7 @@ def make_env(cfg: RacingConfig, steps: int | None = None, track: str | None = No
     """
     return gym.make("RegQRacing-v0", track=track or cfg.track, obs_size=cfg.image_size,
                     steer_range=cfg.steer_range, bot_steer_limit=cfg.bot_steer_limit,
-                    max_episode_steps=steps or cfg.l_testing_episodes)
+                    max_episode_steps=steps or cfg.l_testing_episodes, **env_kwargs)
 
 
 def episode_seed(cfg: RacingConfig, epoch: int, episode: int) -> int:
