@@ -241,7 +241,7 @@ _PAPER = RacingConfig(
     replay_capacity=500_000,  # 31 test rounds x 15000 steps = 465k rows; 500k x 2017 B = 1.0 GB
 )
 
-# Provisional, see the module docstring: paper networks, scaled-down counts.
+# Paper networks, scaled-down counts (measured: the default run takes 38 minutes on 2 cores).
 # Table I's networks, learning rates, gamma and test episodes, 1/8 of its updates per epoch.
 # With 1500 critic steps at lr 1e-5 the critic cannot grow to Q ~ r / (1 - gamma) ~ 340 within
 # an epoch (Adam moves each weight by ~lr per step), so rewards are scaled by 0.1 in the TD
