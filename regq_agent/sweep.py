@@ -47,6 +47,16 @@ def _finished(run: Path, cfg: RacingConfig) -> bool:
     return json.loads(summary.read_text()).get("epochs_tested") == cfg.epochs + 1
 
 
+def _pretrained(out: Path, seed: int) -> bool:
+    """Whether the seed's alpha-free stages are done (its checkpoint stopped after them)."""
+    ckpt = pretrained_dir(out, seed) / CHECKPOINT
+    if not ckpt.exists():
+        return False
+    from regq_agent.checkpoint import load_checkpoint
+
+    return load_checkpoint(ckpt)["state"]["stage"] == "pretrain"
+
+
 def run_pretrained(cfg: RacingConfig, out: Path) -> str:
     """The alpha-free stages of one seed (a trial of its own); returns its folder."""
     import torch
@@ -55,14 +65,8 @@ def run_pretrained(cfg: RacingConfig, out: Path) -> str:
 
     torch.set_num_threads(cfg.torch_threads)
     run = pretrained_dir(out, cfg.seed)
-    ckpt = run / CHECKPOINT
-    done = False
-    if ckpt.exists():
-        from regq_agent.checkpoint import load_checkpoint
-
-        done = load_checkpoint(ckpt)["state"]["stage"] == "pretrain"
-    if not done:
-        train(cfg.replace(stop_after_pretrain=True), run, resume=ckpt.exists())
+    if not _pretrained(out, cfg.seed):
+        train(cfg.replace(stop_after_pretrain=True), run, resume=(run / CHECKPOINT).exists())
     return str(run)
 
 
@@ -101,11 +105,12 @@ def sweep(base: RacingConfig, alphas: Sequence[float], seeds: Sequence[int], out
     out.mkdir(parents=True, exist_ok=True)
     (out / "sweep.json").write_text(json.dumps(
         {"alphas": list(alphas), "seeds": list(seeds), "base": base.to_dict()}, indent=2) + "\n")
-    # fewer seeds than workers: the pretraining jobs share the idle cores' threads
-    pre_threads = base.torch_threads * max(1, workers // max(1, len(seeds))) if (
+    # fewer pretraining jobs than workers: they share the idle cores' threads
+    pending = [s for s in seeds if not _pretrained(out, s)]
+    pre_threads = base.torch_threads * max(1, workers // max(1, len(pending))) if (
         ray_address is None) else base.torch_threads
-    _map(run_pretrained, [(base.replace(seed=s, torch_threads=pre_threads), out) for s in seeds],
-         min(workers, len(seeds)), ray_address)
+    _map(run_pretrained, [(base.replace(seed=s, torch_threads=pre_threads), out)
+                          for s in pending], min(workers, max(1, len(pending))), ray_address)
     jobs = [(base.replace(alpha=float(a), seed=s), out) for s in seeds for a in alphas]
     _map(run_trial, jobs, workers, ray_address)
     return aggregate(out, table)
