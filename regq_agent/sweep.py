@@ -127,16 +127,20 @@ def aggregate(out: Path, table: Path | None = None) -> list[dict[str, Any]]:
     rows: list[dict[str, Any]] = []
     curves: dict[str, list[EpisodeResult]] = {}
     bots: list[EpisodeResult] = []
+    bot_seeds: set[int] = set()
     for alpha in spec["alphas"]:
         tests: list[EpisodeResult] = []
+        used = []
         for seed in spec["seeds"]:
             run = trial_dir(out, alpha, seed)
             if not (run / "metrics.csv").exists():
                 continue
             bot, t = read_metrics(run)
             tests += t
-            if alpha == spec["alphas"][0]:
+            used.append(seed)
+            if seed not in bot_seeds:  # each seed's bot baseline once
                 bots += bot
+                bot_seeds.add(seed)
         if not tests:
             continue
         curves[f"alpha={alpha:g}"] = tests
@@ -153,7 +157,7 @@ def aggregate(out: Path, table: Path | None = None) -> list[dict[str, Any]]:
             "epoch_max_R": best.epoch, "max_mean_R": round(means[best_epoch], 1),
             "pct_max_mean_R": round(100 * means[best_epoch] / bot_mean, 2),
             "epoch_max_mean_R": best_epoch, "preset": base.preset,
-            "seeds": " ".join(str(s) for s in spec["seeds"]), "epochs": max(epochs),
+            "seeds": " ".join(str(s) for s in used), "epochs": max(epochs),
             "samples_per_trial": (max(epochs) + 1) * base.n_testing_episodes
             * base.l_testing_episodes,
         })

@@ -19,6 +19,7 @@ import numpy as np
 from regq_agent.ddpg import plot_fig6, reference_mean_return
 from regq_agent.greedy import read_metrics
 from regq_agent.plots import plot_epochs
+from regq_agent.sweep import aggregate
 
 HERE = Path(__file__).resolve().parent
 VARIANTS = {"0": "alpha = 0 (DDPG)", "0.1": "alpha = 0.1", "decay": "alpha decay"}
@@ -103,6 +104,17 @@ def probes_table(folder: Path) -> str:
     return "\n".join(lines)
 
 
+def sweep_table(folder: Path) -> str:
+    """Table III of the sweep from the copied trial folders (``<folder>/seed*/alpha*/``);
+    rewrites ``racing_alpha_sweep.csv`` and the two Fig. 3 plots beside it."""
+    rows = aggregate(folder, HERE / "racing_alpha_sweep.csv")
+    cols = ["alpha", "max_R", "pct_max_R", "epoch_max_R", "max_mean_R", "pct_max_mean_R",
+            "epoch_max_mean_R", "seeds", "epochs"]
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---:|" * len(cols)]
+    lines += ["| " + " | ".join(str(r[c]) for c in cols) + " |" for r in rows]
+    return "\n".join(lines)
+
+
 def main() -> None:
     fig6 = HERE / "mujoco_fig6.csv"
     print("## MuJoCo (Fig. 6)\n")
@@ -110,6 +122,10 @@ def main() -> None:
     for run in sorted(HERE.glob("racing_*_seed*")):
         print(f"\n## Racing, {run.name}\n")
         print(racing_table(run))
+    sweep = HERE / "racing_sweep"
+    if (sweep / "sweep.json").exists():
+        print("\n## Racing, alpha sweep (racing_sweep/ -> racing_alpha_sweep.csv + plots)\n")
+        print(sweep_table(sweep))
     if (HERE / "racing_probes").is_dir():
         print("\n## Racing, diagnostic runs (racing_probes/)\n")
         print(probes_table(HERE / "racing_probes"))
