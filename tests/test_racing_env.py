@@ -23,6 +23,7 @@ CONFIGS = [
     {"control": "steer_pedals"},
     {"control": "steer", "obs_type": "state"},
     {"control": "steer_pedals", "obs_size": (64, 80)},
+    {"control": "steer", "steer_range": 1.0, "bot_steer_limit": 0.25},  # the agent's setting
 ]
 
 
