@@ -1,0 +1,67 @@
+"""How much reward do steering errors of a given size and kind cost? (racing, env only)
+
+    python results/sensitivity.py        # writes results/racing_steering_sensitivity.csv
+
+The bot drives the agent's steering setting (whole lock, bot clipped to a quarter) with its
+steering altered in one of two ways: scaled by a gain (systematic under- or over-steer), or
+with Ornstein-Uhlenbeck noise of std ``sigma`` (action units) and correlation time
+``corr_s`` added (0: white noise). Each row is one 3000-step episode; ``pct_of_bot`` is its
+total reward over the unaltered bot's mean on the same seeds. It tells how close to the bot a
+learned actor must steer, and that slowly varying errors cost far more than jitter.
+"""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+from regq_agent.config import PRESETS
+from regq_agent.greedy import make_env, steering_noise
+
+HERE = Path(__file__).resolve().parent
+SEEDS = (0, 1, 2)
+
+
+def episode(env: gym.Env, seed: int, gain: float = 1.0, noise: np.ndarray | None = None) -> float:
+    """Total reward of one episode of the altered bot."""
+    _, info = env.reset(seed=seed)
+    total = 0.0
+    for t in range(3000):
+        steer = gain * info["reference_action"]
+        if noise is not None:
+            steer = steer + noise[t]
+        _, reward, _, _, info = env.step(np.clip(steer, -1.0, 1.0).astype(np.float32))
+        total += reward
+    return total
+
+
+def main() -> None:
+    env = make_env(PRESETS["cpu"], steps=3000)
+    bot = float(np.mean([episode(env, s) for s in SEEDS]))
+    rows = []
+    for gain in (0.4, 0.6, 0.8, 1.2):
+        rows += [{"kind": "gain", "gain": gain, "sigma": 0.0, "corr_s": 0.0, "seed": s,
+                  "pct_of_bot": 100 * episode(env, s, gain=gain) / bot} for s in SEEDS]
+    for sigma in (0.03, 0.06):
+        for corr_s in (0.0, 0.5, 2.0):
+            for s in SEEDS:
+                noise = steering_noise(np.random.default_rng(100 + s), 3000, 1, sigma, corr_s)
+                rows.append({"kind": "noise", "gain": 1.0, "sigma": sigma, "corr_s": corr_s,
+                             "seed": s, "pct_of_bot": 100 * episode(env, s, noise=noise) / bot})
+    out = HERE / "racing_steering_sensitivity.csv"
+    with out.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows({**r, "pct_of_bot": round(r["pct_of_bot"], 2)} for r in rows)
+    keys = sorted({(r["kind"], r["gain"], r["sigma"], r["corr_s"]) for r in rows})
+    for key in keys:
+        vals = [r["pct_of_bot"] for r in rows if (r["kind"], r["gain"], r["sigma"],
+                                                  r["corr_s"]) == key]
+        print(f"{key}: mean {np.mean(vals):.1f}% (min {min(vals):.1f})")
+
+
+if __name__ == "__main__":
+    main()
