@@ -170,7 +170,8 @@ def aggregate(out: Path, table: Path | None = None) -> list[dict[str, Any]]:
     if curves:
         from regq_agent.plots import plot_epochs
 
-        title = f"RegQRacing-v0 alpha sweep, preset {base.preset}, seeds {spec['seeds']}"
+        seeds_used = sorted(bot_seeds)
+        title = f"RegQRacing-v0 alpha sweep, preset {base.preset}, seeds {seeds_used}"
         plot_epochs(table.with_name("racing_alpha_sweep_all.png"), curves, bots, title=title)
         ranked = sorted(rows, key=lambda r: -r["max_mean_R"])
         largest = max(rows, key=lambda r: r["alpha"])
