@@ -32,7 +32,7 @@ from torch import Tensor, nn
 
 from regq_agent.networks import MLPActor, MLPCritic
 
-__all__ = ["FastDDPGUpdate", "supports"]
+__all__ = ["FastDDPGUpdate", "backward", "check_layers", "forward", "supports"]
 
 Layer = tuple[Tensor, Tensor]
 
@@ -74,6 +74,15 @@ def forward(layers: Sequence[Layer], x: Tensor, extra: Tensor | None = None,
     return h, inputs
 
 
+def check_layers(layers: Sequence[Layer], extra_at: int = -1, extra_dim: int = 0) -> None:
+    """Raise ``ValueError`` unless each layer's input width is the previous layer's output
+    width (plus ``extra_dim`` at layer ``extra_at``): what :func:`backward` assumes."""
+    for i, (w, _) in enumerate(layers):
+        if i > 0 and w.shape[1] != layers[i - 1][0].shape[0] + (extra_dim if i == extra_at else 0):
+            raise ValueError(f"layer {i} has {w.shape[1]} inputs; extra_at={extra_at}, "
+                             f"extra_dim={extra_dim} do not describe these layers")
+
+
 def backward(layers: Sequence[Layer], inputs: Sequence[Tensor], grad_out: Tensor,
              weight_grads: bool = True, extra_at: int = -1, extra_dim: int = 0,
              ) -> tuple[list[Tensor], Tensor | None]:
@@ -83,14 +92,10 @@ def backward(layers: Sequence[Layer], inputs: Sequence[Tensor], grad_out: Tensor
         weight_grads: return ``[dW_0, db_0, dW_1, db_1, ...]`` (forward order). ``False``
             returns ``[]`` and stops at the extra input: the critic inside the actor's loss.
         extra_at, extra_dim: where the extra input joined and its width (needed in both
-            modes); with ``weight_grads=False`` its gradient ``(B, extra_dim)`` is returned,
-            else ``None``.
+            modes; :func:`check_layers` validates them once, not per call); with
+            ``weight_grads=False`` its gradient ``(B, extra_dim)`` is returned, else ``None``.
     """
     grads: list[Tensor] = [grad_out] * (2 * len(layers))  # placeholders, all overwritten
-    for i, (w, _) in enumerate(layers):
-        if i > 0 and w.shape[1] != layers[i - 1][0].shape[0] + (extra_dim if i == extra_at else 0):
-            raise ValueError(f"layer {i} has {w.shape[1]} inputs; extra_at={extra_at}, "
-                             f"extra_dim={extra_dim} do not describe these layers")
     g = grad_out
     for i in range(len(layers) - 1, -1, -1):
         w = layers[i][0]
@@ -139,11 +144,12 @@ class FastDDPGUpdate:
         self._d = self.critic.act_dim
         self._online = [t for layer in (*self._a, *self._c) for t in layer]
         self._target = [t for layer in (*self._at, *self._ct) for t in layer]
+        check_layers(self._c, self._act_at, self._d)
+        check_layers(self._a)
         # which gradient belongs to which parameter (by identity), for the optimizer's groups
         self._index = {id(p): k for k, p in enumerate(self._online)}
-        if sorted(self._index.values()) != list(range(len(self._online))) or len(
-                {id(p) for g in self.optimizer.param_groups for p in g["params"]}) != len(
-                self._online):
+        held = [id(p) for g in self.optimizer.param_groups for p in g["params"]]
+        if sorted(held) != sorted(self._index):
             raise ValueError("the optimizer must hold exactly the actor's and critic's parameters")
 
     def _q(self, layers: Sequence[Layer], obs: Tensor, action: Tensor

@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from regq_agent.ddpg import AutogradDDPGUpdate
-from regq_agent.fastgrad import FastDDPGUpdate, backward, forward, supports
+from regq_agent.fastgrad import FastDDPGUpdate, backward, check_layers, forward, supports
 from regq_agent.networks import MLPActor, MLPCritic
 
 
@@ -83,8 +83,16 @@ def test_backward_matches_autograd_input_and_weight_gradients():
     for g, p in zip(grads, [t for layer in layers for t in layer], strict=True):
         torch.testing.assert_close(g, p.grad)
     torch.testing.assert_close(d_act, act.grad)
+    check_layers(layers, extra_at=1, extra_dim=2)
     with pytest.raises(ValueError, match="extra_at"):
-        backward(layers, inputs, grad_q.unsqueeze(1))  # the layers do not fit without the extra
+        check_layers(layers)  # the layers do not fit without the extra input
+
+
+def test_optimizer_must_hold_exactly_the_online_parameters():
+    (actor, critic, actor_t, critic_t), _ = _setup(0)
+    opt = torch.optim.Adam(actor.parameters(), fused=True)  # the critic is missing
+    with pytest.raises(ValueError, match="exactly"):
+        FastDDPGUpdate(actor, critic, actor_t, critic_t, opt, 0.99, 0.01)
 
 
 def test_layer_norm_networks_use_autograd():
