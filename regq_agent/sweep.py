@@ -124,28 +124,27 @@ def aggregate(out: Path, table: Path | None = None) -> list[dict[str, Any]]:
     """
     spec = json.loads((out / "sweep.json").read_text())
     base = RacingConfig.from_dict(spec["base"])
-    rows: list[dict[str, Any]] = []
-    curves: dict[str, list[EpisodeResult]] = {}
-    bots: list[EpisodeResult] = []
-    bot_seeds: set[int] = set()
+    # read every trial first: the bot's numbers pool each seed's baseline once, for all alphas
+    trials: dict[float, tuple[list[int], list[EpisodeResult]]] = {}
+    bot_by_seed: dict[int, list[EpisodeResult]] = {}
     for alpha in spec["alphas"]:
-        tests: list[EpisodeResult] = []
-        used = []
+        used, tests = [], []
         for seed in spec["seeds"]:
             run = trial_dir(out, alpha, seed)
-            if not (run / "metrics.csv").exists():
-                continue
-            bot, t = read_metrics(run)
-            tests += t
-            used.append(seed)
-            if seed not in bot_seeds:  # each seed's bot baseline once
-                bots += bot
-                bot_seeds.add(seed)
-        if not tests:
-            continue
+            if (run / "metrics.csv").exists():
+                bot, t = read_metrics(run)
+                bot_by_seed.setdefault(seed, bot)
+                used.append(seed)
+                tests += t
+        if tests:
+            trials[alpha] = (used, tests)
+    bots = [b for seed in sorted(bot_by_seed) for b in bot_by_seed[seed]]
+    bot_mean = float(np.mean([b.total_reward for b in bots])) if bots else float("nan")
+    bot_max = float(max(b.total_reward for b in bots)) if bots else float("nan")
+    rows: list[dict[str, Any]] = []
+    curves: dict[str, list[EpisodeResult]] = {}
+    for alpha, (used, tests) in trials.items():
         curves[f"alpha={alpha:g}"] = tests
-        bot_mean = float(np.mean([b.total_reward for b in bots])) if bots else float("nan")
-        bot_max = float(max(b.total_reward for b in bots)) if bots else float("nan")
         best = max(tests, key=lambda r: r.total_reward)
         epochs = sorted({r.epoch for r in tests})
         means = {e: float(np.mean([r.total_reward for r in tests if r.epoch == e]))
@@ -170,7 +169,7 @@ def aggregate(out: Path, table: Path | None = None) -> list[dict[str, Any]]:
     if curves:
         from regq_agent.plots import plot_epochs
 
-        seeds_used = sorted(bot_seeds)
+        seeds_used = sorted(bot_by_seed)
         title = f"RegQRacing-v0 alpha sweep, preset {base.preset}, seeds {seeds_used}"
         plot_epochs(table.with_name("racing_alpha_sweep_all.png"), curves, bots, title=title)
         ranked = sorted(rows, key=lambda r: -r["max_mean_R"])
