@@ -1,6 +1,6 @@
 """Pure RL from pixels with a standard library: Stable-Baselines3 SAC (CnnPolicy) on RegQRacing-v0.
 
-    python -m regq_agent.run sac --samples 165000 --eval-every 15000 --seed 0 --out runs/sac
+    python -m regq_agent.run sac --samples 75000 --eval-every 15000 --seed 0 --out runs/sac
 
 The env is used exactly as ``gym.make("RegQRacing-v0")`` gives it (the reuse promise): SAC learns
 steering from 96x96 pixels and the reward alone; ``info["reference_action"]`` is ignored. Every
@@ -8,6 +8,14 @@ steering from 96x96 pixels and the reward alone; ``info["reference_action"]`` is
 episodes of the racing protocol (3000 steps), and ``eval.csv`` gets one row per episode
 (samples, episode, seed, total_reward, pct_of_bot). Model and replay buffer are saved after every
 chunk (atomically), so ``--resume`` continues a killed run.
+
+Update budget. SB3's SAC defaults (one gradient step of batch 256 per env sample) cost 0.70 s per
+sample with ``CnnPolicy`` on 96x96x3 frames (measured on one core of the 2-core dev machine, the
+other core busy; 0.18 s at batch 64), i.e. ~14 h for 75,000 samples.
+The defaults here give SAC the same gradient budget as our agent's cpu preset instead: one
+step of batch 64 every 10 samples (``--train-freq 10 --gradient-steps 1 --batch-size 64``; the
+agent makes 1,500 critic and 1,500 actor steps of batch 64 per 15,000 samples). Pass
+``--train-freq 1 --batch-size 256`` for SB3's own defaults.
 """
 
 from __future__ import annotations
@@ -50,15 +58,21 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--episode-steps", type=int, default=3000)
     parser.add_argument("--buffer-size", type=int, default=50_000, help="replay size, frames")
     parser.add_argument("--learning-starts", type=int, default=1000)
-    parser.add_argument("--batch-size", type=int, default=256, help="SAC's default")
+    parser.add_argument("--batch-size", type=int, default=64,
+                        help="replay samples per gradient step (SB3's default: 256)")
+    parser.add_argument("--train-freq", type=int, default=10,
+                        help="env samples between training phases (SB3's default: 1)")
+    parser.add_argument("--gradient-steps", type=int, default=1,
+                        help="gradient steps per training phase (SB3's default: 1)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--track", default="default")
     parser.add_argument("--threads", type=int, default=2, help="torch threads")
     parser.add_argument("--out", type=Path, default=Path("runs/sac"))
     parser.add_argument("--resume", action="store_true")
     args = parser.parse_args(argv)
-    if args.samples < 1 or args.eval_every < 1:
-        parser.error("--samples and --eval-every must be >= 1")
+    for name in ("samples", "eval_every", "batch_size", "train_freq", "gradient_steps"):
+        if getattr(args, name) < 1:
+            parser.error(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
     try:
         import torch
         from stable_baselines3 import SAC
@@ -87,6 +101,7 @@ def main(argv: list[str] | None = None) -> int:
     else:
         model = SAC("CnnPolicy", env, buffer_size=args.buffer_size, seed=args.seed,
                     learning_starts=args.learning_starts, batch_size=args.batch_size,
+                    train_freq=args.train_freq, gradient_steps=args.gradient_steps,
                     optimize_memory_usage=True,
                     replay_buffer_kwargs={"handle_timeout_termination": False},
                     device="cpu", verbose=0)
