@@ -129,6 +129,11 @@ class RacingConfig:
     alpha: float = _f(0.25, "regularisation weight alpha of eq. (4) (paper's best: 0.25)")
     rho_eps: float = _f(1e-4, "epsilon of rho, eq. (8) (paper: 1e-4)")
     boundary_augmentation: bool = _f(True, "add critic samples Q(x, -1) = Q(x, 1) = 0")
+    dataset_in_replay: bool = _f(
+        False, "not in Algorithm 1: the dataset's transitions (bot + steering noise, with their "
+        "rewards and bot labels) fill the replay buffer before epoch 0, so the critic sees "
+        "actions other than the actor's own and the actor's imitation term sees the bot's states"
+    )
     batch_size: int = _f(64, "replay samples per critic/actor step (not in the paper)")
     replay_capacity: int = _f(100_000, "replay buffer capacity in steps (not in the paper)")
 

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import copy
 import csv
+import itertools
 import json
 import math
 import os
@@ -132,13 +133,17 @@ def collect_dataset(cfg: RacingConfig) -> dict[str, NDArray[Any]]:
     al. 2017); the label is always the bot's action in the recorded state.
 
     Returns:
-        ``frames`` (N, H, W, 3) uint8, ``labels`` (N, d) float32, ``is_first`` (N,) bool.
+        ``frames`` (N, H, W, 3) uint8, ``labels`` (N, d) float32 (the bot's action in each
+        frame), ``actions`` (N, d) float32 (the executed action: label + noise, clipped),
+        ``rewards`` (N,) float32 (the reward of that step), ``is_first`` (N,) bool.
     """
     env = make_env(cfg, steps=cfg.dataset_episode_steps)
     rng = np.random.default_rng(cfg.seed + 7)
     n = cfg.dataset_size
     frames = np.empty((n, *env.observation_space.shape), dtype=np.uint8)
     labels = np.empty((n, *env.action_space.shape), dtype=np.float32)
+    actions = np.empty_like(labels)
+    rewards = np.empty(n, dtype=np.float32)
     is_first = np.zeros(n, dtype=bool)
     obs, info = env.reset(seed=cfg.seed + 10_000)
     is_first[0] = True
@@ -147,12 +152,39 @@ def collect_dataset(cfg: RacingConfig) -> dict[str, NDArray[Any]]:
     for t in tqdm(range(n), desc="dataset", unit="step"):
         frames[t] = obs
         labels[t] = info["reference_action"]
-        action = np.clip(labels[t] + noise[t], -1.0, 1.0).astype(np.float32)
-        obs, _, terminated, truncated, info = env.step(action)
+        actions[t] = np.clip(labels[t] + noise[t], -1.0, 1.0)
+        obs, rewards[t], terminated, truncated, info = env.step(actions[t])
         if (terminated or truncated) and t + 1 < n:
             obs, info = env.reset(seed=cfg.seed + 10_001 + t)
             is_first[t + 1] = True
-    return {"frames": frames, "labels": labels, "is_first": is_first}
+    return {"frames": frames, "labels": labels, "actions": actions, "rewards": rewards,
+            "is_first": is_first}
+
+
+def add_dataset_to_replay(buffer: FeatureReplayBuffer, feats: Tensor,
+                          data: dict[str, NDArray[Any]]) -> int:
+    """Store the dataset's episodes as replay transitions (``dataset_in_replay``).
+
+    Each recorded episode of ``T`` frames gives ``T - 1`` transitions (the frame after its last
+    action was never recorded). Returns the number of transitions added.
+
+    Args:
+        buffer: the run's replay buffer.
+        feats: frozen features of ``data["frames"]``, ``(N, F)``.
+        data: :func:`collect_dataset`'s output.
+    """
+    if "rewards" not in data or "actions" not in data:
+        raise ValueError("dataset_in_replay needs the dataset's executed actions and rewards; "
+                         f"this one has only {sorted(data)}")
+    starts = [*np.flatnonzero(data["is_first"]).tolist(), len(data["is_first"])]
+    added = 0
+    for s, e in itertools.pairwise(starts):
+        if e - s < 2:
+            continue
+        buffer.add_episode(feats[s:e], data["actions"][s:e - 1], data["labels"][s:e - 1],
+                           data["rewards"][s:e - 1])
+        added += e - s - 1
+    return added
 
 
 def previous_index(is_first: NDArray[np.bool_]) -> NDArray[np.int64]:
@@ -544,6 +576,17 @@ def train(cfg: RacingConfig, out: Path, resume: bool = False,
         if cfg.stop_after_pretrain:
             return publish()
 
+    # ---- (optional, not in Algorithm 1) the dataset's transitions seed the replay buffer
+    if cfg.dataset_in_replay and not state.get("dataset_in_replay"):
+        t0 = time.perf_counter()
+        # collected again (deterministic, seconds): the dataset file may belong to another
+        # run folder (--init-from) or predate the recorded actions and rewards
+        data = collect_dataset(cfg)
+        added = add_dataset_to_replay(buffer, compute_features(net, data["frames"]), data)
+        state["dataset_in_replay"] = added
+        state["timings"]["dataset_in_replay"] = time.perf_counter() - t0
+        checkpoint(state["stage"])
+
     # ---- 5. greedy epochs: test episodes -> critic updates -> actor updates
     envs = [make_env(cfg) for _ in range(cfg.n_testing_episodes)]
     log = state.setdefault("log", [])
@@ -597,7 +640,8 @@ def check_compatible(cfg: RacingConfig, other: RacingConfig, source: Path, same_
     if not same_run:  # --init-from: fields read only by the epochs (stage 5) may differ
         free |= {"alpha", "rho_eps", "boundary_augmentation", "n_gd_update_critic",
                  "n_gd_update_actor", "actor_lr", "critic_lr", "gamma", "reward_scale",
-                 "replay_capacity", "critic_hidden", "n_testing_episodes"}
+                 "replay_capacity", "critic_hidden", "n_testing_episodes",
+                 "dataset_in_replay"}
     diff = sorted(k for k in mine if k not in free and mine[k] != theirs.get(k))
     if diff:
         raise ValueError(f"checkpoint {source} was made with another configuration "

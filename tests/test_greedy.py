@@ -127,3 +127,41 @@ def test_steering_noise_has_the_stated_std_and_correlation(corr_s):
     lag1 = np.corrcoef(x[:-1], x[1:])[0, 1]
     expected = np.exp(-0.05 / corr_s) if corr_s else 0.0
     assert lag1 == pytest.approx(expected, abs=0.02)
+
+
+def test_dataset_transitions_enter_the_replay_in_order():
+    from regq_agent.buffer import FeatureReplayBuffer
+
+    is_first = np.array([1, 0, 0, 0, 1, 0, 0], dtype=bool)  # episodes of 4 and 3 frames
+    n = len(is_first)
+    data = {"is_first": is_first, "labels": np.arange(n, dtype=np.float32)[:, None] / 10,
+            "actions": np.arange(n, dtype=np.float32)[:, None] / 100,
+            "rewards": np.arange(n, dtype=np.float32)}
+    feats = torch.arange(n, dtype=torch.float32)[:, None].repeat(1, 3)
+    buf = FeatureReplayBuffer(20, 3, 1)
+    assert greedy.add_dataset_to_replay(buf, feats, data) == 3 + 2
+    assert len(buf) == 5
+    b = buf.sample(64, torch.Generator().manual_seed(0))
+    step = b.feat[:, 0]
+    assert set(step.tolist()) == {0.0, 1.0, 2.0, 4.0, 5.0}  # no transition out of a last frame
+    torch.testing.assert_close(b.next_feat[:, 0], step + 1)
+    torch.testing.assert_close(b.reward, step)
+    torch.testing.assert_close(b.action[:, 0], step / 100)
+    torch.testing.assert_close(b.ref_action[:, 0], step / 10)
+    first = (step == 0) | (step == 4)
+    torch.testing.assert_close(b.prev_feat[:, 0], torch.where(first, step, step - 1))
+    with pytest.raises(ValueError, match="executed actions and rewards"):
+        greedy.add_dataset_to_replay(buf, feats, {"is_first": is_first, "labels": data["labels"]})
+
+
+def test_dataset_in_replay_run(tmp_path):
+    cfg = TINY.replace(dataset_in_replay=True, epochs=1)
+    data = greedy.collect_dataset(cfg)
+    assert np.array_equal(data["actions"], np.clip(data["actions"], -1, 1))
+    # the executed steering is the label plus the (non-zero) noise
+    assert 0 < np.abs(data["actions"] - data["labels"]).max() < 0.5
+    train(cfg, tmp_path / "run")
+    ck = torch.load(tmp_path / "run" / CHECKPOINT, weights_only=False)
+    # dataset of 48 frames in episodes of 30 + 18 -> 46 transitions, plus 2 rounds x 2 x 15
+    assert ck["state"]["dataset_in_replay"] == 46
+    assert ck["buffer"]["total"] == 48 + 2 * 2 * 16
