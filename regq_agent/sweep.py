@@ -29,7 +29,10 @@ from regq_agent.greedy import CHECKPOINT, EpisodeResult, read_metrics
 
 DEFAULT_ALPHAS = (100.0, 0.25, 0.1, 0.05, 0.01, 0.0)
 SWEEP_COLUMNS = ("alpha", "max_R", "pct_max_R", "epoch_max_R", "max_mean_R", "pct_max_mean_R",
-                 "epoch_max_mean_R", "preset", "seeds", "epochs", "samples_per_trial")
+                 "epoch_max_mean_R", "max_mean_R_rl", "pct_max_mean_R_rl", "epoch_max_mean_R_rl",
+                 "preset", "seeds", "epochs", "samples_per_trial")
+EFFICIENCY_COLUMNS = ("method", "alpha", "samples", "seeds", "episodes", "mean_pct_of_bot",
+                      "std_pct_of_bot")
 
 
 def trial_dir(out: Path, alpha: float, seed: int) -> Path:
@@ -121,6 +124,9 @@ def aggregate(out: Path, table: Path | None = None) -> list[dict[str, Any]]:
 
     ``max_R`` is the best single test episode, as % of the bot's best episode; ``max_mean_R`` the
     best epoch mean over all seeds' episodes of that epoch, as % of the bot's mean (Table III).
+    ``max_mean_R_rl`` is the same over epochs >= 1 only: epoch 0 is the same pretrained actor
+    for every alpha, so where it is every alpha's best epoch, this column tells them apart and
+    picks the "best" alpha of the second plot.
     """
     spec = json.loads((out / "sweep.json").read_text())
     base = RacingConfig.from_dict(spec["base"])
@@ -150,12 +156,19 @@ def aggregate(out: Path, table: Path | None = None) -> list[dict[str, Any]]:
         means = {e: float(np.mean([r.total_reward for r in tests if r.epoch == e]))
                  for e in epochs}
         best_epoch = max(means, key=lambda e: means[e])
+        rl = [e for e in epochs if e >= 1]
+        best_rl = max(rl, key=lambda e: means[e]) if rl else None
         rows.append({
             "alpha": alpha, "max_R": round(best.total_reward, 1),
             "pct_max_R": round(100 * best.total_reward / bot_max, 2),
             "epoch_max_R": best.epoch, "max_mean_R": round(means[best_epoch], 1),
             "pct_max_mean_R": round(100 * means[best_epoch] / bot_mean, 2),
-            "epoch_max_mean_R": best_epoch, "preset": base.preset,
+            "epoch_max_mean_R": best_epoch,
+            "max_mean_R_rl": round(means[best_rl], 1) if best_rl is not None else "",
+            "pct_max_mean_R_rl": round(100 * means[best_rl] / bot_mean, 2)
+            if best_rl is not None else "",
+            "epoch_max_mean_R_rl": best_rl if best_rl is not None else "",
+            "preset": base.preset,
             "seeds": " ".join(str(s) for s in used), "epochs": max(epochs),
             "samples_per_trial": (max(epochs) + 1) * base.n_testing_episodes
             * base.l_testing_episodes,
@@ -172,13 +185,129 @@ def aggregate(out: Path, table: Path | None = None) -> list[dict[str, Any]]:
         seeds_used = sorted(bot_by_seed)
         title = f"RegQRacing-v0 alpha sweep, preset {base.preset}, seeds {seeds_used}"
         plot_epochs(table.with_name("racing_alpha_sweep_all.png"), curves, bots, title=title)
-        ranked = sorted(rows, key=lambda r: -r["max_mean_R"])
+        ranked = sorted(rows, key=best_alpha_key)
         largest = max(rows, key=lambda r: r["alpha"])
         pair = {f"alpha={ranked[0]['alpha']:g} (best)": curves[f"alpha={ranked[0]['alpha']:g}"]}
         pair[f"alpha={largest['alpha']:g} (largest)"] = curves[f"alpha={largest['alpha']:g}"]
         plot_epochs(table.with_name("racing_alpha_sweep_best_vs_largest.png"), pair, bots,
                     title=title, band=True)
     return rows
+
+
+def best_alpha_key(row: dict[str, Any]) -> tuple[float, float]:
+    """Sort key, best first: the best epoch mean after epoch 0, then the best overall."""
+    rl = row["max_mean_R_rl"]
+    return (-(rl if rl != "" else -np.inf), -row["max_mean_R"])
+
+
+def sample_efficiency(out: Path, sac_runs: Sequence[Path], table: Path,
+                      best_alpha: float | None = None) -> list[dict[str, Any]]:
+    """Mean test reward (% of the bot) against environment samples, for every method.
+
+    Samples count every environment step the method had learned from before the measured
+    episodes: for the sweep's actors ``dataset_size`` bot frames plus ``n_testing_episodes x
+    l_testing_episodes`` per earlier epoch (the epoch-0 row is the pretrained actor, pure
+    supervised learning); for SAC the steps it trained on (``eval.csv``'s ``samples``). The
+    rows are written to ``table`` (CSV, ``EFFICIENCY_COLUMNS``) and plotted beside it (PNG).
+
+    Args:
+        out: a sweep folder (``sweep.json``, ``seed*/alpha*/metrics.csv``).
+        sac_runs: folders of ``python -m regq_agent.run sac`` (``eval.csv``, ``config.json``).
+        table: the CSV file to write.
+        best_alpha: the sweep's best alpha (``aggregate``'s rows sorted by ``best_alpha_key``),
+            marked in the plot.
+    """
+    spec = json.loads((out / "sweep.json").read_text())
+    base = RacingConfig.from_dict(spec["base"])
+    per_epoch = base.n_testing_episodes * base.l_testing_episodes
+    pct: dict[tuple[str, float | str, int], list[float]] = {}
+    seeds_of: dict[tuple[str, float | str, int], set[int]] = {}
+
+    def add(method: str, alpha: float | str, samples: int, seed: int, value: float) -> None:
+        pct.setdefault((method, alpha, samples), []).append(value)
+        seeds_of.setdefault((method, alpha, samples), set()).add(seed)
+
+    for seed in spec["seeds"]:
+        pre_done = False
+        for alpha in spec["alphas"]:
+            run = trial_dir(out, alpha, seed)
+            if not (run / "metrics.csv").exists():
+                continue
+            bot, tests = read_metrics(run)
+            bot_mean = float(np.mean([b.total_reward for b in bot]))
+            for r in tests:
+                value = 100.0 * r.total_reward / bot_mean
+                if r.epoch == 0:
+                    if not pre_done:  # the same actor in every alpha's epoch 0
+                        add("pretrained actor (supervised)", "", base.dataset_size, seed, value)
+                    continue
+                add("regularised greedy AC", alpha, base.dataset_size + r.epoch * per_epoch,
+                    seed, value)
+            pre_done = True
+    for run in sac_runs:
+        seed = int(json.loads((run / "config.json").read_text())["seed"])
+        with (run / "eval.csv").open() as f:
+            for row in csv.DictReader(f):
+                add("SB3 SAC CnnPolicy (pixels, reward only)", "", int(row["samples"]), seed,
+                    float(row["pct_of_bot"]))
+    rows = [{"method": m, "alpha": a, "samples": n, "seeds": " ".join(map(str, sorted(
+                seeds_of[(m, a, n)]))), "episodes": len(v),
+             "mean_pct_of_bot": round(float(np.mean(v)), 2),
+             "std_pct_of_bot": round(float(np.std(v)), 2)}
+            for (m, a, n), v in sorted(pct.items(), key=lambda kv: (kv[0][0], str(kv[0][1]),
+                                                                     kv[0][2]))]
+    table.parent.mkdir(parents=True, exist_ok=True)
+    with table.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=EFFICIENCY_COLUMNS)
+        writer.writeheader()
+        writer.writerows(rows)
+    _plot_efficiency(table.with_suffix(".png"), rows, best_alpha, base.preset)
+    return rows
+
+
+def _plot_efficiency(path: Path, rows: list[dict[str, Any]], best: float | None,
+                     preset: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7.5, 4.5), dpi=120)
+    curves: dict[str, list[dict[str, Any]]] = {}
+    pre = [r for r in rows if r["method"].startswith("pretrained")]
+    for r in rows:
+        if r["method"] == "regularised greedy AC":
+            a = float(r["alpha"])
+            if a == 100 or a == best or a == 0.25 or a == 0:
+                tag = {100.0: " (near-supervised)", 0.0: " (pure RL)"}.get(a, "")
+                tag += " (best)" if a == best else ""
+                curves.setdefault(f"ours, alpha={a:g}{tag}", [])
+                curves[f"ours, alpha={a:g}{tag}"].append(r)
+        elif r["method"].startswith("SB3"):
+            curves.setdefault("SB3 SAC CnnPolicy, from scratch", []).append(r)
+    for k, (label, pts) in enumerate(curves.items()):
+        pts = sorted(pts, key=lambda r: r["samples"])
+        if pre and not label.startswith("SB3"):
+            pts = pre + pts  # every alpha starts from the pretrained actor
+        x = np.array([p["samples"] for p in pts])
+        m = np.array([p["mean_pct_of_bot"] for p in pts])
+        sd = np.array([p["std_pct_of_bot"] for p in pts])
+        ax.plot(x, m, marker="o", ms=3, color=f"C{k}", label=label)
+        ax.fill_between(x, m - sd, m + sd, color=f"C{k}", alpha=0.12)
+    if pre:
+        ax.axhline(pre[0]["mean_pct_of_bot"], color="grey", ls=":", lw=1.2,
+                   label="pretrained actor (supervised only)")
+    ax.axhline(100, color="k", ls="--", lw=1.2, label="bot")
+    ax.set_xlabel("environment samples learned from")
+    ax.set_ylabel("mean test reward, % of the bot's mean")
+    ax.set_title(f"RegQRacing-v0 sample efficiency, preset {preset}", fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    tmp = path.with_suffix(".tmp.png")
+    fig.savefig(tmp)
+    plt.close(fig)
+    tmp.replace(path)
 
 
 def main(argv: list[str] | None = None) -> int:

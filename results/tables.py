@@ -19,7 +19,7 @@ import numpy as np
 from regq_agent.ddpg import plot_fig6, reference_mean_return
 from regq_agent.greedy import read_metrics
 from regq_agent.plots import plot_epochs
-from regq_agent.sweep import aggregate
+from regq_agent.sweep import aggregate, best_alpha_key, sample_efficiency
 
 HERE = Path(__file__).resolve().parent
 VARIANTS = {"0": "alpha = 0 (DDPG)", "0.1": "alpha = 0.1", "decay": "alpha decay"}
@@ -104,14 +104,27 @@ def probes_table(folder: Path) -> str:
     return "\n".join(lines)
 
 
-def sweep_table(folder: Path) -> str:
-    """Table III of the sweep from the copied trial folders (``<folder>/seed*/alpha*/``);
-    rewrites ``racing_alpha_sweep.csv`` and the two Fig. 3 plots beside it."""
-    rows = aggregate(folder, HERE / "racing_alpha_sweep.csv")
+def sweep_table(rows: list[dict]) -> str:
+    """Table III of the sweep, from ``aggregate``'s rows (which rewrote
+    ``racing_alpha_sweep.csv`` and the two Fig. 3 plots from ``racing_sweep/seed*/alpha*/``)."""
     cols = ["alpha", "max_R", "pct_max_R", "epoch_max_R", "max_mean_R", "pct_max_mean_R",
-            "epoch_max_mean_R", "seeds", "epochs"]
+            "epoch_max_mean_R", "pct_max_mean_R_rl", "epoch_max_mean_R_rl", "seeds", "epochs"]
     lines = ["| " + " | ".join(cols) + " |", "|" + "---:|" * len(cols)]
     lines += ["| " + " | ".join(str(r[c]) for c in cols) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def efficiency_table(sweep: Path, rows: list[dict]) -> str:
+    """The sample-efficiency comparison: sweep trials + ``racing_sac/seed*`` SAC runs;
+    rewrites ``racing_sample_efficiency.csv`` and its PNG."""
+    best = sorted(rows, key=best_alpha_key)[0]["alpha"] if rows else None
+    sac = sorted(p for p in (HERE / "racing_sac").glob("seed*") if (p / "eval.csv").exists())
+    eff = sample_efficiency(sweep, sac, HERE / "racing_sample_efficiency.csv", best)
+    cols = ["method", "alpha", "samples", "seeds", "episodes", "mean_pct_of_bot",
+            "std_pct_of_bot"]
+    lines = [f"best alpha (best epoch mean after epoch 0): {best:g}", "",
+             "| " + " | ".join(cols) + " |", "|---|" + "---:|" * (len(cols) - 1)]
+    lines += ["| " + " | ".join(str(r[c]) for c in cols) + " |" for r in eff]
     return "\n".join(lines)
 
 
@@ -125,7 +138,10 @@ def main() -> None:
     sweep = HERE / "racing_sweep"
     if (sweep / "sweep.json").exists():
         print("\n## Racing, alpha sweep (racing_sweep/ -> racing_alpha_sweep.csv + plots)\n")
-        print(sweep_table(sweep))
+        rows = aggregate(sweep, HERE / "racing_alpha_sweep.csv")
+        print(sweep_table(rows))
+        print("\n## Racing, sample efficiency (-> racing_sample_efficiency.csv + .png)\n")
+        print(efficiency_table(sweep, rows))
     if (HERE / "racing_probes").is_dir():
         print("\n## Racing, diagnostic runs (racing_probes/)\n")
         print(probes_table(HERE / "racing_probes"))

@@ -6,7 +6,15 @@ import csv
 
 import pytest
 
-from regq_agent.sweep import SWEEP_COLUMNS, pretrained_dir, sweep, trial_dir
+from regq_agent.sweep import (
+    EFFICIENCY_COLUMNS,
+    SWEEP_COLUMNS,
+    best_alpha_key,
+    pretrained_dir,
+    sample_efficiency,
+    sweep,
+    trial_dir,
+)
 from tests.test_greedy import TINY
 
 
@@ -55,3 +63,37 @@ def test_sb3_sac_baseline_runs_and_resumes(tmp_path):
     assert main([*args[:2], "60", *args[3:], "--resume"]) == 0
     with (out / "eval.csv").open() as f:
         assert [int(r["samples"]) for r in csv.DictReader(f)] == [20, 40, 60]
+
+
+def test_best_alpha_ignores_the_shared_epoch_0():
+    rows = [{"alpha": 100.0, "max_mean_R": 90.0, "max_mean_R_rl": 70.0},
+            {"alpha": 0.25, "max_mean_R": 90.0, "max_mean_R_rl": 80.0},
+            {"alpha": 0.0, "max_mean_R": 90.0, "max_mean_R_rl": ""}]
+    assert [r["alpha"] for r in sorted(rows, key=best_alpha_key)] == [0.25, 100.0, 0.0]
+
+
+def test_sample_efficiency_counts_samples_and_pools_methods(tmp_path):
+    base = TINY.replace(epochs=1)
+    out = tmp_path / "sweep"
+    sweep(base, [0.25, 0.0], [0], out)
+    sac = tmp_path / "sac"
+    sac.mkdir()
+    (sac / "config.json").write_text('{"seed": 3}')
+    (sac / "eval.csv").write_text("samples,episode,seed,total_reward,pct_of_bot\n"
+                                  "20,0,3000,5.0,10.0\n20,1,3001,7.0,30.0\n40,0,3000,1.0,2.0\n")
+    table = tmp_path / "eff.csv"
+    rows = sample_efficiency(out, [sac], table, best_alpha=0.25)
+    with table.open() as f:
+        assert tuple(next(csv.reader(f))) == EFFICIENCY_COLUMNS
+    assert table.with_suffix(".png").exists()
+    by = {(r["method"], r["alpha"], r["samples"]): r for r in rows}
+    per_epoch = base.n_testing_episodes * base.l_testing_episodes
+    # the pretrained actor once (not once per alpha), at the dataset's size
+    pre = by[("pretrained actor (supervised)", "", base.dataset_size)]
+    assert pre["episodes"] == base.n_testing_episodes
+    for alpha in (0.25, 0.0):
+        row = by[("regularised greedy AC", alpha, base.dataset_size + per_epoch)]
+        assert row["episodes"] == base.n_testing_episodes and row["seeds"] == "0"
+    sac_rows = [r for r in rows if r["method"].startswith("SB3")]
+    assert [(r["samples"], r["episodes"], r["mean_pct_of_bot"], r["seeds"])
+            for r in sac_rows] == [(20, 2, 20.0, "3"), (40, 1, 2.0, "3")]
