@@ -8,6 +8,11 @@ with Ornstein-Uhlenbeck noise of std ``sigma`` (action units) and correlation ti
 ``corr_s`` added (0: white noise). Each row is one 3000-step episode; ``pct_of_bot`` is its
 total reward over the unaltered bot's mean on the same seeds. It tells how close to the bot a
 learned actor must steer, and that slowly varying errors cost far more than jitter.
+
+Two trivial policies give the floor of the "% of the bot" scale (the pedals stay the bot's, and
+the env puts a crashed car back on the track): gain 0 (never steer) and uniform random
+steering, the latter also in the env's default setting (``gym.make("RegQRacing-v0")``: action
++-1 = a quarter of the lock), the one the SAC baseline learns in.
 """
 
 from __future__ import annotations
@@ -25,14 +30,18 @@ HERE = Path(__file__).resolve().parent
 SEEDS = (0, 1, 2)
 
 
-def episode(env: gym.Env, seed: int, gain: float = 1.0, noise: np.ndarray | None = None) -> float:
-    """Total reward of one episode of the altered bot."""
+def episode(env: gym.Env, seed: int, gain: float = 1.0, noise: np.ndarray | None = None,
+            random: bool = False) -> float:
+    """Total reward of one episode of the altered bot (``random``: uniform steering instead)."""
     _, info = env.reset(seed=seed)
+    rng = np.random.default_rng(200 + seed)
     total = 0.0
     for t in range(3000):
         steer = gain * info["reference_action"]
         if noise is not None:
             steer = steer + noise[t]
+        if random:
+            steer = rng.uniform(-1.0, 1.0, size=steer.shape)
         _, reward, _, _, info = env.step(np.clip(steer, -1.0, 1.0).astype(np.float32))
         total += reward
     return total
@@ -42,9 +51,13 @@ def main() -> None:
     env = make_env(PRESETS["cpu"], steps=3000)
     bot = float(np.mean([episode(env, s) for s in SEEDS]))
     rows = []
-    for gain in (0.4, 0.6, 0.8, 1.2):
+    for gain in (0.0, 0.4, 0.6, 0.8, 1.2):
         rows += [{"kind": "gain", "gain": gain, "sigma": 0.0, "corr_s": 0.0, "seed": s,
                   "pct_of_bot": 100 * episode(env, s, gain=gain) / bot} for s in SEEDS]
+    default_env = gym.make("RegQRacing-v0", max_episode_steps=3000)
+    for kind, e in (("random", env), ("random_env_default", default_env)):
+        rows += [{"kind": kind, "gain": 0.0, "sigma": 0.0, "corr_s": 0.0, "seed": s,
+                  "pct_of_bot": 100 * episode(e, s, random=True) / bot} for s in SEEDS]
     for sigma in (0.03, 0.06):
         for corr_s in (0.0, 0.5, 2.0):
             for s in SEEDS:
