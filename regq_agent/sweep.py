@@ -201,7 +201,8 @@ def best_alpha_key(row: dict[str, Any]) -> tuple[float, float]:
 
 
 def sample_efficiency(out: Path, sac_runs: Sequence[Path], table: Path,
-                      best_alpha: float | None = None) -> list[dict[str, Any]]:
+                      best_alpha: float | None = None,
+                      floors: dict[str, float] | None = None) -> list[dict[str, Any]]:
     """Mean test reward (% of the bot) against environment samples, for every method.
 
     Samples count every environment step the method had learned from before the measured
@@ -216,6 +217,8 @@ def sample_efficiency(out: Path, sac_runs: Sequence[Path], table: Path,
         table: the CSV file to write.
         best_alpha: the sweep's best alpha (``aggregate``'s rows sorted by ``best_alpha_key``),
             marked in the plot.
+        floors: label -> % of the bot of a trivial policy (e.g. never steering), drawn as
+            horizontal lines.
     """
     spec = json.loads((out / "sweep.json").read_text())
     base = RacingConfig.from_dict(spec["base"])
@@ -261,12 +264,12 @@ def sample_efficiency(out: Path, sac_runs: Sequence[Path], table: Path,
         writer = csv.DictWriter(f, fieldnames=EFFICIENCY_COLUMNS)
         writer.writeheader()
         writer.writerows(rows)
-    _plot_efficiency(table.with_suffix(".png"), rows, best_alpha, base.preset)
+    _plot_efficiency(table.with_suffix(".png"), rows, best_alpha, base.preset, floors or {})
     return rows
 
 
 def _plot_efficiency(path: Path, rows: list[dict[str, Any]], best: float | None,
-                     preset: str) -> None:
+                     preset: str, floors: dict[str, float]) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -297,6 +300,9 @@ def _plot_efficiency(path: Path, rows: list[dict[str, Any]], best: float | None,
     if pre:
         ax.axhline(pre[0]["mean_pct_of_bot"], color="grey", ls=":", lw=1.2,
                    label="pretrained actor (supervised only)")
+    for k, (label, value) in enumerate(floors.items()):
+        ax.axhline(value, color="grey", ls=("-.", "--")[k % 2], lw=1.0,
+                   label=f"{label} ({value:.1f}%)")
     ax.axhline(100, color="k", ls="--", lw=1.2, label="bot")
     ax.set_xlabel("environment samples learned from")
     ax.set_ylabel("mean test reward, % of the bot's mean")

@@ -119,7 +119,15 @@ def efficiency_table(sweep: Path, rows: list[dict]) -> str:
     rewrites ``racing_sample_efficiency.csv`` and its PNG."""
     best = sorted(rows, key=best_alpha_key)[0]["alpha"] if rows else None
     sac = sorted(p for p in (HERE / "racing_sac").glob("seed*") if (p / "eval.csv").exists())
-    eff = sample_efficiency(sweep, sac, HERE / "racing_sample_efficiency.csv", best)
+    floors = {}
+    sens = HERE / "racing_steering_sensitivity.csv"
+    if sens.exists():  # python results/sensitivity.py
+        rows_s = list(csv.DictReader(sens.open()))
+        zero = [float(r["pct_of_bot"]) for r in rows_s
+                if r["kind"] == "gain" and float(r["gain"]) == 0.0]
+        if zero:
+            floors["never steering (bot's pedals)"] = float(np.mean(zero))
+    eff = sample_efficiency(sweep, sac, HERE / "racing_sample_efficiency.csv", best, floors)
     cols = ["method", "alpha", "samples", "seeds", "episodes", "mean_pct_of_bot",
             "std_pct_of_bot"]
     lines = [f"best alpha (best epoch mean after epoch 0): {best:g}", "",
