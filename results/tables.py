@@ -84,7 +84,12 @@ def racing_table(run: Path) -> str:
 # fields that tell the probes apart, with the value runs made before the field existed
 PROBE_FIELDS = {"steer_range": 0.25, "dataset_size": None, "dataset_steer_noise": None,
                 "dataset_noise_corr_s": 0.0, "alpha": None, "actor_lr": None, "critic_lr": None,
-                "rho_eps": None, "n_gd_update_critic": None, "n_gd_update_actor": None}
+                "rho_eps": None, "supervised_eps": None, "dataset_in_replay": False,
+                "n_gd_update_critic": None, "n_gd_update_actor": None}
+
+
+def _cell(value: object) -> str:
+    return str(value).lower() if isinstance(value, bool) else f"{value:g}"
 
 
 def probes_table(folder: Path) -> str:
@@ -98,7 +103,7 @@ def probes_table(folder: Path) -> str:
         bot_mean = float(np.mean([r.total_reward for r in bot]))
         per_epoch = [100 * float(np.mean([r.total_reward for r in tests if r.epoch == e]))
                      / bot_mean for e in sorted({r.epoch for r in tests})]
-        cells = [f"{cfg.get(k, default):g}" for k, default in PROBE_FIELDS.items()]
+        cells = [_cell(cfg.get(k, default)) for k, default in PROBE_FIELDS.items()]
         lines.append(f"| {run.name} | " + " | ".join(cells) + " | "
                      + ", ".join(f"{v:.1f}" for v in per_epoch) + " |")
     return "\n".join(lines)
