@@ -270,7 +270,7 @@ def pretrain_actor(
         bar.set_postfix(loss=f"{loss.item():.3f}")
     actor.load_state_dict(ema.state_dict())
     with torch.no_grad():
-        final = float(supervised_loss(actor(feats, feats[prev]), labels))
+        final = float(supervised_loss(actor(feats, feats[prev]), labels, cfg.supervised_eps))
     return {"loss_first": losses[0] if losses else math.nan, "loss_final_ema": final}
 
 
