@@ -138,7 +138,19 @@ def efficiency_table(sweep: Path, rows: list[dict]) -> str:
     lines = [f"best alpha (best epoch mean after epoch 0): {best:g}", "",
              "| " + " | ".join(cols) + " |", "|---|" + "---:|" * (len(cols) - 1)]
     lines += ["| " + " | ".join(str(r[c]) for c in cols) + " |" for r in eff]
-    return "\n".join(lines)
+    # the same numbers as one row per method, one column per sample count
+    samples = sorted({int(r["samples"]) for r in eff})
+    methods = list(dict.fromkeys((r["method"], r["alpha"]) for r in eff))
+    order = {"pretrained": 0, "regularised": 1, "SB3": 2}
+    methods.sort(key=lambda m: (order.get(m[0].split()[0], 3), -float(m[1] or 0)))
+    cell = {(r["method"], r["alpha"], int(r["samples"])): r["mean_pct_of_bot"] for r in eff}
+    pivot = ["| method | " + " | ".join(f"{n:,}" for n in samples) + " |",
+             "|---|" + "---:|" * len(samples)]
+    for m, a in methods:
+        name = f"ours, alpha {float(a):g}" if m.startswith("regularised") else m
+        pivot.append(f"| {name} | " + " | ".join(
+            f"{cell[(m, a, n)]:.1f}" if (m, a, n) in cell else "" for n in samples) + " |")
+    return "\n".join([*lines, "", "Mean % of the bot by samples learned from:", "", *pivot])
 
 
 def main() -> None:
