@@ -119,7 +119,7 @@ def sweep_table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def efficiency_table(sweep: Path, rows: list[dict]) -> str:
+def efficiency_table(sweep: Path, rows: list[dict], verbose: bool = False) -> str:
     """The sample-efficiency comparison: sweep trials + ``racing_sac/seed*`` SAC runs;
     rewrites ``racing_sample_efficiency.csv`` and its PNG."""
     best = sorted(rows, key=best_alpha_key)[0]["alpha"] if rows else None
@@ -135,9 +135,10 @@ def efficiency_table(sweep: Path, rows: list[dict]) -> str:
     eff = sample_efficiency(sweep, sac, HERE / "racing_sample_efficiency.csv", best, floors)
     cols = ["method", "alpha", "samples", "seeds", "episodes", "mean_pct_of_bot",
             "std_pct_of_bot"]
-    lines = [f"best alpha (best epoch mean after epoch 0): {best:g}", "",
-             "| " + " | ".join(cols) + " |", "|---|" + "---:|" * (len(cols) - 1)]
-    lines += ["| " + " | ".join(str(r[c]) for c in cols) + " |" for r in eff]
+    lines = [f"best alpha (best epoch mean after epoch 0): {best:g}"]
+    if verbose:  # every row of the CSV
+        lines += ["", "| " + " | ".join(cols) + " |", "|---|" + "---:|" * (len(cols) - 1)]
+        lines += ["| " + " | ".join(str(r[c]) for c in cols) + " |" for r in eff]
     # the same numbers as one row per method, one column per sample count
     samples = sorted({int(r["samples"]) for r in eff})
     methods = list(dict.fromkeys((r["method"], r["alpha"]) for r in eff))
