@@ -308,7 +308,9 @@ def _plot_efficiency(path: Path, rows: list[dict[str, Any]], best: float | None,
     ax.set_ylabel("mean test reward, % of the bot's mean")
     ax.set_title(f"RegQRacing-v0 sample efficiency, preset {preset}", fontsize=10)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
+    low = min([float(r["mean_pct_of_bot"]) for r in rows] + [100.0])
+    ax.set_ylim(min(low - 25.0, 50.0), 105.0)  # room for the legend below the curves
+    ax.legend(fontsize=7, loc="lower center", ncol=2)
     fig.tight_layout()
     tmp = path.with_suffix(".tmp.png")
     fig.savefig(tmp)
