@@ -281,11 +281,10 @@ def _plot_efficiency(path: Path, rows: list[dict[str, Any]], best: float | None,
     for r in rows:
         if r["method"] == "regularised greedy AC":
             a = float(r["alpha"])
-            if a == 100 or a == best or a == 0.25 or a == 0:
+            if a in (100.0, 0.25, 0.0, best):  # the extremes, the paper's best and ours
                 tag = {100.0: " (near-supervised)", 0.0: " (pure RL)"}.get(a, "")
                 tag += " (best)" if a == best else ""
-                curves.setdefault(f"ours, alpha={a:g}{tag}", [])
-                curves[f"ours, alpha={a:g}{tag}"].append(r)
+                curves.setdefault(f"ours, alpha={a:g}{tag}", []).append(r)
         elif r["method"].startswith("SB3"):
             curves.setdefault("SB3 SAC CnnPolicy, from scratch", []).append(r)
     for k, (label, pts) in enumerate(curves.items()):
