@@ -9,9 +9,10 @@ episodes of the racing protocol (3000 steps), and ``eval.csv`` gets one row per 
 (samples, episode, seed, total_reward, pct_of_bot). Model and replay buffer are saved after every
 chunk (atomically), so ``--resume`` continues a killed run.
 
-Update budget. SB3's SAC defaults (one gradient step of batch 256 per env sample) cost 0.70 s per
-sample with ``CnnPolicy`` on 96x96x3 frames (measured on one core of the 2-core dev machine, the
-other core busy; 0.18 s at batch 64), i.e. ~14 h for 75,000 samples.
+Update budget. SB3's SAC defaults (one gradient step of batch 256 per env sample) cost 0.47 s per
+sample with ``CnnPolicy`` on 96x96x3 frames (``python benchmarks/bench_sac_update.py``: one torch
+thread, the 2-core dev machine otherwise quiet; 0.12 s at batch 64), i.e. ~10 h for 75,000
+samples.
 The defaults here give SAC the same gradient budget as our agent's cpu preset instead: one
 step of batch 64 every 10 samples (``--train-freq 10 --gradient-steps 1 --batch-size 64``; the
 agent makes 1,500 critic and 1,500 actor steps of batch 64 per 15,000 samples). Pass
