@@ -52,8 +52,58 @@ def plot_epochs(
     ax.set_title(title, fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
+    _save(fig, path)
+
+
+def _save(fig: Any, path: Path) -> None:
+    """Write ``fig`` to ``path`` atomically (a temporary file, then a rename) and close it."""
     fig.tight_layout()
     tmp = Path(path).with_suffix(".tmp.png")
     fig.savefig(tmp)
     plt.close(fig)
     tmp.replace(path)
+
+
+def plot_sample_efficiency(path: Path, rows: Sequence[Mapping[str, Any]], best: float | None,
+                           preset: str, floors: Mapping[str, float]) -> None:
+    """% of the bot against samples learned from (``sweep.sample_efficiency``'s rows).
+
+    Draws SAC, alphas 100, 0.25, 0 and ``best`` (each starting at the pretrained actor), the
+    pretrained actor's level, each of ``floors`` (label -> %) and the bot (100%).
+    """
+    fig, ax = plt.subplots(figsize=(7.5, 4.5), dpi=120)
+    curves: dict[str, list[Mapping[str, Any]]] = {}
+    pre = [r for r in rows if r["method"].startswith("pretrained")]
+    for r in rows:
+        if r["method"] == "regularised greedy AC":
+            a = float(r["alpha"])
+            if a in (100.0, 0.25, 0.0, best):  # the extremes, the paper's best and ours
+                tag = {100.0: " (near-supervised)", 0.0: " (pure RL)"}.get(a, "")
+                tag += " (best)" if a == best else ""
+                curves.setdefault(f"ours, alpha={a:g}{tag}", []).append(r)
+        elif r["method"].startswith("SB3"):
+            curves.setdefault("SB3 SAC CnnPolicy, from scratch", []).append(r)
+    for k, (label, pts) in enumerate(curves.items()):
+        pts = sorted(pts, key=lambda r: r["samples"])
+        if pre and not label.startswith("SB3"):
+            pts = pre + pts  # every alpha starts from the pretrained actor
+        x = np.array([p["samples"] for p in pts])
+        m = np.array([p["mean_pct_of_bot"] for p in pts])
+        sd = np.array([p["std_pct_of_bot"] for p in pts])
+        ax.plot(x, m, marker="o", ms=3, color=f"C{k}", label=label)
+        ax.fill_between(x, m - sd, m + sd, color=f"C{k}", alpha=0.12)
+    if pre:
+        ax.axhline(pre[0]["mean_pct_of_bot"], color="grey", ls=":", lw=1.2,
+                   label="pretrained actor (supervised only)")
+    for k, (label, value) in enumerate(floors.items()):
+        ax.axhline(value, color="grey", ls=("-.", "--")[k % 2], lw=1.0,
+                   label=f"{label} ({value:.1f}%)")
+    ax.axhline(100, color="k", ls="--", lw=1.2, label="bot")
+    ax.set_xlabel("environment samples learned from")
+    ax.set_ylabel("mean test reward, % of the bot's mean")
+    ax.set_title(f"RegQRacing-v0 sample efficiency, preset {preset}", fontsize=10)
+    ax.grid(alpha=0.3)
+    low = min([float(r["mean_pct_of_bot"]) for r in rows] + [100.0])
+    ax.set_ylim(min(low - 25.0, 50.0), 105.0)  # room for the legend below the curves
+    ax.legend(fontsize=7, loc="lower center", ncol=2)
+    _save(fig, path)

@@ -223,12 +223,10 @@ def sample_efficiency(out: Path, sac_runs: Sequence[Path], table: Path,
     spec = json.loads((out / "sweep.json").read_text())
     base = RacingConfig.from_dict(spec["base"])
     per_epoch = base.n_testing_episodes * base.l_testing_episodes
-    pct: dict[tuple[str, float | str, int], list[float]] = {}
-    seeds_of: dict[tuple[str, float | str, int], set[int]] = {}
+    points: dict[tuple[str, float | str, int], list[tuple[int, float]]] = {}
 
     def add(method: str, alpha: float | str, samples: int, seed: int, value: float) -> None:
-        pct.setdefault((method, alpha, samples), []).append(value)
-        seeds_of.setdefault((method, alpha, samples), set()).add(seed)
+        points.setdefault((method, alpha, samples), []).append((seed, value))
 
     for seed in spec["seeds"]:
         pre_done = False
@@ -253,68 +251,23 @@ def sample_efficiency(out: Path, sac_runs: Sequence[Path], table: Path,
             for row in csv.DictReader(f):
                 add("SB3 SAC CnnPolicy (pixels, reward only)", "", int(row["samples"]), seed,
                     float(row["pct_of_bot"]))
-    rows = [{"method": m, "alpha": a, "samples": n, "seeds": " ".join(map(str, sorted(
-                seeds_of[(m, a, n)]))), "episodes": len(v),
-             "mean_pct_of_bot": round(float(np.mean(v)), 2),
-             "std_pct_of_bot": round(float(np.std(v)), 2)}
-            for (m, a, n), v in sorted(pct.items(), key=lambda kv: (kv[0][0], str(kv[0][1]),
-                                                                     kv[0][2]))]
+    rows = []
+    for (m, a, n), pts in sorted(points.items(), key=lambda kv: (kv[0][0], str(kv[0][1]),
+                                                                 kv[0][2])):
+        values = [v for _, v in pts]
+        rows.append({"method": m, "alpha": a, "samples": n,
+                     "seeds": " ".join(map(str, sorted({s for s, _ in pts}))),
+                     "episodes": len(values), "mean_pct_of_bot": round(float(np.mean(values)), 2),
+                     "std_pct_of_bot": round(float(np.std(values)), 2)})
     table.parent.mkdir(parents=True, exist_ok=True)
     with table.open("w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=EFFICIENCY_COLUMNS)
         writer.writeheader()
         writer.writerows(rows)
-    _plot_efficiency(table.with_suffix(".png"), rows, best_alpha, base.preset, floors or {})
+    from regq_agent.plots import plot_sample_efficiency
+
+    plot_sample_efficiency(table.with_suffix(".png"), rows, best_alpha, base.preset, floors or {})
     return rows
-
-
-def _plot_efficiency(path: Path, rows: list[dict[str, Any]], best: float | None,
-                     preset: str, floors: dict[str, float]) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(7.5, 4.5), dpi=120)
-    curves: dict[str, list[dict[str, Any]]] = {}
-    pre = [r for r in rows if r["method"].startswith("pretrained")]
-    for r in rows:
-        if r["method"] == "regularised greedy AC":
-            a = float(r["alpha"])
-            if a in (100.0, 0.25, 0.0, best):  # the extremes, the paper's best and ours
-                tag = {100.0: " (near-supervised)", 0.0: " (pure RL)"}.get(a, "")
-                tag += " (best)" if a == best else ""
-                curves.setdefault(f"ours, alpha={a:g}{tag}", []).append(r)
-        elif r["method"].startswith("SB3"):
-            curves.setdefault("SB3 SAC CnnPolicy, from scratch", []).append(r)
-    for k, (label, pts) in enumerate(curves.items()):
-        pts = sorted(pts, key=lambda r: r["samples"])
-        if pre and not label.startswith("SB3"):
-            pts = pre + pts  # every alpha starts from the pretrained actor
-        x = np.array([p["samples"] for p in pts])
-        m = np.array([p["mean_pct_of_bot"] for p in pts])
-        sd = np.array([p["std_pct_of_bot"] for p in pts])
-        ax.plot(x, m, marker="o", ms=3, color=f"C{k}", label=label)
-        ax.fill_between(x, m - sd, m + sd, color=f"C{k}", alpha=0.12)
-    if pre:
-        ax.axhline(pre[0]["mean_pct_of_bot"], color="grey", ls=":", lw=1.2,
-                   label="pretrained actor (supervised only)")
-    for k, (label, value) in enumerate(floors.items()):
-        ax.axhline(value, color="grey", ls=("-.", "--")[k % 2], lw=1.0,
-                   label=f"{label} ({value:.1f}%)")
-    ax.axhline(100, color="k", ls="--", lw=1.2, label="bot")
-    ax.set_xlabel("environment samples learned from")
-    ax.set_ylabel("mean test reward, % of the bot's mean")
-    ax.set_title(f"RegQRacing-v0 sample efficiency, preset {preset}", fontsize=10)
-    ax.grid(alpha=0.3)
-    low = min([float(r["mean_pct_of_bot"]) for r in rows] + [100.0])
-    ax.set_ylim(min(low - 25.0, 50.0), 105.0)  # room for the legend below the curves
-    ax.legend(fontsize=7, loc="lower center", ncol=2)
-    fig.tight_layout()
-    tmp = path.with_suffix(".tmp.png")
-    fig.savefig(tmp)
-    plt.close(fig)
-    tmp.replace(path)
 
 
 def main(argv: list[str] | None = None) -> int:
