@@ -36,6 +36,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 import types
 import typing
 from collections.abc import Collection, Sequence
@@ -54,6 +55,10 @@ __all__ = [
     "to_dict",
     "to_json",
 ]
+
+
+RHO_FORMS = ("paper", "l2", "loss7")
+WEIGHT_FORMS = ("q_ref", "clamped", "constant")
 
 
 def _f(default: Any, help: str) -> Any:
@@ -109,6 +114,9 @@ class RacingConfig:
     soft_update: float = _f(0.1, "soft update coefficient for parameter smoothing (Table I: 0.1)")
     supervised_eps: float = _f(1e-2, "epsilon of loss (7) (paper: 1e-2)")
     stop_after_pretrain: bool = _f(False, "stop after actor pretraining (no RL epochs)")
+    tensorboard: bool = _f(
+        False, "also log the per-epoch diagnostics to TensorBoard in <run>/tb (tensorboard extra)"
+    )
 
     # --- reinforcement stage (Algorithm 1) ---------------------------------------------------
     epochs: int = _f(
@@ -134,6 +142,44 @@ class RacingConfig:
         "rewards and bot labels) fill the replay buffer before epoch 0, so the critic sees "
         "actions other than the actor's own and the actor's imitation term sees the bot's states"
     )
+    # --- options of the RL stage that test why it helps or hurts (defaults: the paper's) ------
+    rho_form: str = _f(
+        "paper", "regulariser distance: 'paper' (eq. 8, ||pi-ref||^2 / (||ref||^2 + rho_eps)), "
+        "'l2' (||pi-ref||^2, the Sec. III-D form) or 'loss7' (eq. 7's relative L1, "
+        "supervised_eps); l2 and loss7 are deviations on the racing task"
+    )
+    weight_form: str = _f(
+        "q_ref", "regulariser weight w(x): 'q_ref' (eq. 4, Q(x, ref)), 'clamped' "
+        "(max(0, Q(x, ref)), Sec. III-D) or 'constant' (w = 1, a deviation: plain imitation)"
+    )
+    boundary_weight: float = _f(
+        1.0, "weight of the boundary samples Q(x, +-1) = 0 in the critic loss (paper: 1; "
+        "0 drops them like --no-boundary-augmentation)"
+    )
+    critic_warmup_steps: int = _f(
+        0, "extra critic steps before the first actor step (a deviation; paper: 0)"
+    )
+    actor_dataset_share: float = _f(
+        0.0, "share of every actor batch drawn from the supervised dataset, with the bot's "
+        "labels (DAgger-style aggregation, a deviation; paper: 0)"
+    )
+    actor_lr_warmup_steps: int = _f(
+        0, "actor steps over which its Adam lr rises linearly from 0 (a deviation; paper: 0)"
+    )
+    rl_soft_update: float = _f(
+        1.0, "EMA coefficient of the acting actor during the RL stage: after each actor step "
+        "acting <- (1 - c) acting + c learner (1: none, the paper; a deviation otherwise)"
+    )
+    explore_episodes: int = _f(
+        0, "extra episodes per epoch, beside the test episodes, with Ornstein-Uhlenbeck noise "
+        "on the actor's steering, stored in the replay only (a deviation; paper: 0)"
+    )
+    explore_steer_noise: float = _f(
+        0.04, "std of the exploration episodes' steering noise, action units"
+    )
+    critic_layer_norm: bool = _f(
+        False, "layer normalisation after each hidden layer of the critic (a deviation)"
+    )
     batch_size: int = _f(64, "replay samples per critic/actor step (not in the paper)")
     replay_capacity: int = _f(100_000, "replay buffer capacity in steps (not in the paper)")
 
@@ -148,7 +194,10 @@ class RacingConfig:
             value = getattr(self, name)
             if not isinstance(value, tuple):
                 object.__setattr__(self, name, tuple(value))
-        problems = []
+        problems = [
+            f"{f.name} must be finite, got {v!r}" for f in dataclasses.fields(self)
+            if isinstance(v := getattr(self, f.name), float) and not math.isfinite(v)
+        ]
         positive_ints = (
             "torch_threads", "image_size", "n_bot_episodes", "dataset_size",
             "dataset_episode_steps", "finetune_batch_size", "epochs", "n_testing_episodes",
@@ -183,9 +232,25 @@ class RacingConfig:
             v = getattr(self, name)
             if not isinstance(v, int | float) or not 0 <= v <= 1:
                 problems.append(f"{name} must be in [0, 1], got {v!r}")
-        for name in ("alpha", "dataset_steer_noise", "dataset_noise_corr_s"):
+        for name in ("critic_warmup_steps", "actor_lr_warmup_steps", "explore_episodes"):
             v = getattr(self, name)
-            if not isinstance(v, int | float) or v < 0:
+            if not isinstance(v, int) or isinstance(v, bool) or v < 0:
+                problems.append(f"{name} must be an int >= 0, got {v!r}")
+        if self.rho_form not in RHO_FORMS:
+            problems.append(f"rho_form must be one of {RHO_FORMS}, got {self.rho_form!r}")
+        if self.weight_form not in WEIGHT_FORMS:
+            problems.append(f"weight_form must be one of {WEIGHT_FORMS}, got "
+                            f"{self.weight_form!r}")
+        if not isinstance(self.actor_dataset_share, int | float) or not (
+                0 <= self.actor_dataset_share < 1):
+            problems.append(f"actor_dataset_share must be in [0, 1), got "
+                            f"{self.actor_dataset_share!r}")
+        if not isinstance(self.rl_soft_update, int | float) or not 0 < self.rl_soft_update <= 1:
+            problems.append(f"rl_soft_update must be in (0, 1], got {self.rl_soft_update!r}")
+        for name in ("alpha", "dataset_steer_noise", "dataset_noise_corr_s", "boundary_weight",
+                     "explore_steer_noise"):
+            v = getattr(self, name)
+            if not isinstance(v, int | float) or not v >= 0:
                 problems.append(f"{name} must be >= 0, got {v!r}")
         if not isinstance(self.feature_input_size, int) or self.feature_input_size < 15:
             problems.append(

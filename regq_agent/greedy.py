@@ -40,7 +40,8 @@ from numpy.typing import NDArray
 from torch import Tensor
 from tqdm import tqdm
 
-from regq_agent.buffer import FeatureReplayBuffer
+from regq_agent import diagnostics as diag
+from regq_agent.buffer import FeatureBatch, FeatureReplayBuffer
 from regq_agent.checkpoint import load_checkpoint, save_checkpoint
 from regq_agent.config import RacingConfig, from_dict, to_dict
 from regq_agent.features import FeatureNet
@@ -48,7 +49,9 @@ from regq_agent.losses import (
     boundary_actions,
     boundary_loss,
     critic_td_loss,
+    l2_distance,
     regularised_actor_loss,
+    relative_l1,
     rho,
     supervised_loss,
     td_target,
@@ -56,10 +59,16 @@ from regq_agent.losses import (
 from regq_agent.networks import Actor, Critic
 from regq_envs.play import run_episode  # also registers RegQRacing-v0
 
+#: config fields read only by the RL stage's options (free to differ under --init-from)
+RL_OPTIONS = ("rho_form", "weight_form", "boundary_weight", "critic_warmup_steps",
+              "actor_dataset_share", "actor_lr_warmup_steps", "rl_soft_update",
+              "explore_episodes", "explore_steer_noise", "critic_layer_norm")
 STAGES = ("start", "baseline", "dataset", "features", "pretrain")
 CHECKPOINT = "checkpoint.pt"
 PRETRAINED = "pretrained.pt"  # the checkpoint as it was right after actor pretraining
 DATASET = "dataset.npz"
+DATASET_FEATURES = "dataset_features.pt"  # frozen features of the dataset, for the RL stage
+DIAG_BATCH = 1024  # replay rows the per-epoch diagnostics are measured on
 
 
 @dataclass(frozen=True)
@@ -277,12 +286,28 @@ def pretrain_actor(
 # ----------------------------------------------------------------------------------------------
 # stage 5: greedy actor-critic epochs
 # ----------------------------------------------------------------------------------------------
+@dataclass
+class TestRound:
+    """What one round of test (and exploration) episodes gave."""
+
+    results: list[EpisodeResult]  #: the test episodes (the metrics)
+    explore_steps: int  #: environment steps of the exploration episodes
+    mean_abs_action: float  #: mean |action| the test episodes drove
+    mean_abs_ref: float  #: the bot's mean |reference action| on the same states
+
+
 def run_test_episodes(
     cfg: RacingConfig, envs: list[gym.Env], net: FeatureNet, actor: Actor,
     buffer: FeatureReplayBuffer | None, epoch: int,
-) -> list[EpisodeResult]:
-    """N deterministic episodes in lockstep; each is stored in the buffer as it ends."""
+) -> TestRound:
+    """The epoch's episodes in lockstep; each is stored in the buffer as it ends.
+
+    The first ``n_testing_episodes`` envs drive the actor deterministically (the test
+    episodes); the others (``explore_episodes``) add Ornstein-Uhlenbeck noise of std
+    ``explore_steer_noise`` to its steering and only feed the replay.
+    """
     n, steps = len(envs), cfg.l_testing_episodes
+    n_test = cfg.n_testing_episodes
     seeds = [episode_seed(cfg, epoch, k) for k in range(n)]
     first = [env.reset(seed=s) for env, s in zip(envs, seeds, strict=True)]
     obs = np.stack([o for o, _ in first])
@@ -290,6 +315,12 @@ def run_test_episodes(
     feats = net.features(obs)
     prev_feats = feats
     d = envs[0].action_space.shape[0]
+    noise = np.zeros((steps, n, d), dtype=np.float32)
+    if n > n_test:  # one noise stream per exploration episode, seeded by (seed, epoch)
+        rng = np.random.default_rng([cfg.seed, epoch, 1])
+        for k in range(n_test, n):
+            noise[:, k] = steering_noise(rng, steps, d, cfg.explore_steer_noise,
+                                         cfg.dataset_noise_corr_s)
     all_feats = torch.empty((steps + 1, n, feats.shape[1]), dtype=torch.float16)
     all_feats[0] = feats.cpu()
     actions = np.empty((steps, n, d), dtype=np.float32)
@@ -300,6 +331,7 @@ def run_test_episodes(
     for t in tqdm(range(steps), desc=f"epoch {epoch} test episodes", unit="step", leave=False):
         with torch.no_grad():
             a = actor(feats, prev_feats).cpu().numpy()
+        a = np.clip(a + noise[t], -1.0, 1.0) if n > n_test else a
         actions[t], ref_actions[t] = a, refs
         for k, env in enumerate(envs):
             o, r, _, _, infos[k] = env.step(a[k])
@@ -313,31 +345,108 @@ def run_test_episodes(
     for k in range(n):
         if buffer is not None:
             buffer.add_episode(all_feats[:, k], actions[:, k], ref_actions[:, k], rewards[:, k])
-        results.append(EpisodeResult(epoch, k, seeds[k], float(rewards[:, k].sum(dtype=np.float64)),
-                                     steps, infos[k]["recoveries"], infos[k]["lap"]))
-    return results
+        if k < n_test:
+            results.append(EpisodeResult(epoch, k, seeds[k],
+                                         float(rewards[:, k].sum(dtype=np.float64)), steps,
+                                         infos[k]["recoveries"], infos[k]["lap"]))
+    return TestRound(results, (n - n_test) * steps,
+                     float(np.abs(actions[:, :n_test]).mean()),
+                     float(np.abs(ref_actions[:, :n_test]).mean()))
+
+
+# ----------------------------------------------------------------------------------------------
+# the regulariser of eq. (4) in the forms the config names
+# ----------------------------------------------------------------------------------------------
+def regulariser_distance(cfg: RacingConfig, pi: Tensor, ref: Tensor) -> Tensor:
+    """rho of eq. (4), ``(B,)``: eq. (8) (``paper``), squared L2 (``l2``) or eq. (7)."""
+    if cfg.rho_form == "l2":
+        return l2_distance(pi, ref)
+    if cfg.rho_form == "loss7":
+        return relative_l1(pi, ref, cfg.supervised_eps)
+    return rho(pi, ref, cfg.rho_eps)
+
+
+def regulariser_weight(cfg: RacingConfig, q_ref: Tensor) -> Tensor:
+    """w(x) of eq. (4), ``(B,)``, a constant: Q(x, ref), max(0, Q(x, ref)) or 1."""
+    if cfg.weight_form == "constant":
+        return torch.ones_like(q_ref)
+    q_ref = q_ref.detach()
+    return q_ref.clamp(min=0.0) if cfg.weight_form == "clamped" else q_ref
+
+
+@dataclass(frozen=True)
+class LabelledDataset:
+    """The supervised dataset as the RL stage reads it: frozen features and the bot's labels.
+
+    ``feat`` ``(N, F)`` float16, ``prev`` ``(N,)`` index of each row's previous frame,
+    ``labels`` ``(N, d)`` (the bot's action), ``actions`` ``(N, d)`` (the executed action).
+    """
+
+    feat: Tensor
+    prev: Tensor
+    labels: Tensor
+    actions: Tensor
+
+    @classmethod
+    def build(cls, feats: Tensor, data: dict[str, NDArray[Any]]) -> LabelledDataset:
+        """From :func:`collect_dataset`'s output and the frames' frozen features."""
+        return cls(feats.to(torch.float16).cpu(),
+                   torch.from_numpy(previous_index(data["is_first"])),
+                   torch.from_numpy(data["labels"]), torch.from_numpy(data["actions"]))
+
+    def loss7(self, actor: Actor, eps: float) -> float:
+        """Loss (7) of ``actor`` on every row (what pretraining minimised)."""
+        return diag.dataset_loss(actor, self.feat, self.feat[self.prev], self.labels, eps)
+
+
+def actor_batch(cfg: RacingConfig, buffer: FeatureReplayBuffer,
+                dataset: LabelledDataset | None, gen: torch.Generator) -> FeatureBatch:
+    """An actor batch: ``round(actor_dataset_share * batch_size)`` rows from the dataset (with
+    the bot's labels as reference and the executed previous action), the rest from the replay.
+
+    Only ``feat``, ``prev_feat``, ``prev_action`` and ``ref_action`` of dataset rows are real;
+    their other fields are zeros (the actor loss reads none of them).
+    """
+    b = buffer.sample(cfg.batch_size, gen)
+    n_data = round(cfg.actor_dataset_share * cfg.batch_size) if dataset is not None else 0
+    if n_data == 0:
+        return b
+    idx = torch.randint(len(dataset.labels), (n_data,), generator=gen)
+    prev = dataset.prev[idx]
+    rows = {"feat": dataset.feat[idx].float(), "prev_feat": dataset.feat[prev].float(),
+            "prev_action": dataset.actions[prev], "ref_action": dataset.labels[idx]}
+    keep = cfg.batch_size - n_data
+    return FeatureBatch(*(
+        torch.cat([getattr(b, f)[:keep], rows[f].to(getattr(b, f).device)])
+        if f in rows else torch.cat([getattr(b, f)[:keep],
+                                     torch.zeros_like(getattr(b, f)[:n_data])])
+        for f in FeatureBatch._fields))
 
 
 def update_critic(
     cfg: RacingConfig, critic: Critic, actor: Actor, buffer: FeatureReplayBuffer,
-    opt: torch.optim.Optimizer, gen: torch.Generator,
+    opt: torch.optim.Optimizer, gen: torch.Generator, steps: int | None = None,
 ) -> float:
-    """N_GD_UPDATE_CRITIC Adam steps on (6) plus Q(x, t1) = Q(x, t2) = 0; mean loss."""
+    """``steps`` (N_GD_UPDATE_CRITIC) Adam steps on (6) plus ``boundary_weight`` times the
+    boundary samples' Q(x, t1) = Q(x, t2) = 0; returns the mean loss. ``actor`` is the acting
+    actor (it gives the TD target's next action)."""
+    steps = cfg.n_gd_update_critic if steps is None else steps
+    boundary = cfg.boundary_augmentation and cfg.boundary_weight > 0
     total = 0.0
-    for _ in tqdm(range(cfg.n_gd_update_critic), desc="critic updates", unit="step", leave=False):
+    for _ in tqdm(range(steps), desc="critic updates", unit="step", leave=False):
         b = buffer.sample(cfg.batch_size, gen)
         # ---- TD target r + gamma Q(x', pi(x')), with the next state's previous action = c_i
         with torch.no_grad():
             next_action = actor(b.next_feat, b.next_prev_feat)
             q_next = critic(b.next_feat, b.next_prev_feat, next_action, b.next_prev_action)
             target = td_target(b.reward * cfg.reward_scale, q_next, cfg.gamma, b.terminated)
-        if cfg.boundary_augmentation:
+        if boundary:
             # ---- one forward pass for the real and the two boundary samples Q(x, t1), Q(x, t2)
             low, high = boundary_actions(b.action)
             q_all = critic(b.feat.repeat(3, 1), b.prev_feat.repeat(3, 1),
                            torch.cat([b.action, low, high]), b.prev_action.repeat(3, 1))
             q, q_low, q_high = q_all.chunk(3)
-            loss = critic_td_loss(q, target) + boundary_loss(q_low, q_high)
+            loss = critic_td_loss(q, target) + cfg.boundary_weight * boundary_loss(q_low, q_high)
         else:
             q = critic(b.feat, b.prev_feat, b.action, b.prev_action)
             loss = critic_td_loss(q, target)
@@ -345,32 +454,65 @@ def update_critic(
         loss.backward()
         opt.step()
         total += loss.item()
-    return total / max(1, cfg.n_gd_update_critic)
+    return total / max(1, steps)
 
 
 def update_actor(
     cfg: RacingConfig, actor: Actor, critic: Critic, buffer: FeatureReplayBuffer,
-    opt: torch.optim.Optimizer, gen: torch.Generator,
+    opt: torch.optim.Optimizer, gen: torch.Generator, dataset: LabelledDataset | None = None,
+    acting: Actor | None = None, step0: int = 0,
 ) -> dict[str, float]:
-    """N_GD_UPDATE_ACTOR Adam steps maximising (3): Q(x, pi) - alpha Q(x, ref) rho(pi, ref)."""
+    """N_GD_UPDATE_ACTOR Adam steps maximising (3): Q(x, pi) - alpha w(x) rho(pi, ref).
+
+    Args:
+        dataset: source of the ``actor_dataset_share`` rows of each batch.
+        acting: the acting actor, moved towards ``actor`` by ``rl_soft_update`` after each step
+            (``None`` or ``actor`` itself: no averaging).
+        step0: actor steps taken before this call (for the lr warm-up).
+    """
     critic.requires_grad_(False)
+    need_q_ref = cfg.alpha > 0 and cfg.weight_form != "constant"
     q_sum = reg_sum = 0.0
-    for _ in tqdm(range(cfg.n_gd_update_actor), desc="actor updates", unit="step", leave=False):
-        b = buffer.sample(cfg.batch_size, gen)
+    for k in tqdm(range(cfg.n_gd_update_actor), desc="actor updates", unit="step", leave=False):
+        if cfg.actor_lr_warmup_steps:
+            for group in opt.param_groups:
+                group["lr"] = cfg.actor_lr * min(1.0, (step0 + k + 1) / cfg.actor_lr_warmup_steps)
+        b = actor_batch(cfg, buffer, dataset, gen)
         pi = actor(b.feat, b.prev_feat)
         q_pi = critic(b.feat, b.prev_feat, pi, b.prev_action)
-        with torch.no_grad():
-            q_ref = critic(b.feat, b.prev_feat, b.ref_action, b.prev_action)  # w(x), a constant
-        rho_value = rho(pi, b.ref_action, cfg.rho_eps)
-        loss = regularised_actor_loss(q_pi, q_ref, rho_value, cfg.alpha)
+        with torch.no_grad():  # w(x), a constant
+            q_ref = (critic(b.feat, b.prev_feat, b.ref_action, b.prev_action) if need_q_ref
+                     else torch.zeros_like(q_pi))
+        weight = regulariser_weight(cfg, q_ref)
+        rho_value = regulariser_distance(cfg, pi, b.ref_action)
+        loss = regularised_actor_loss(q_pi, weight, rho_value, cfg.alpha)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
+        if acting is not None and acting is not actor:
+            with torch.no_grad():  # ---- acting <- (1 - c) acting + c actor
+                for p_act, p in zip(acting.parameters(), actor.parameters(), strict=True):
+                    p_act.lerp_(p, cfg.rl_soft_update)
         q_sum += q_pi.mean().item()
-        reg_sum += (q_ref * rho_value).mean().item()
+        reg_sum += (weight * rho_value).mean().item()
     critic.requires_grad_(True)
     n = max(1, cfg.n_gd_update_actor)
     return {"actor_q": q_sum / n, "reg": reg_sum / n}
+
+
+def measure_epoch(cfg: RacingConfig, epoch: int, actor: Actor, critic: Critic,
+                  buffer: FeatureReplayBuffer, dataset: LabelledDataset,
+                  round_: TestRound) -> dict[str, float]:
+    """The ``diagnostics.csv`` row of ``epoch`` (see :mod:`regq_agent.diagnostics`)."""
+    gen = torch.Generator().manual_seed(cfg.seed * 1000 + epoch)  # not the training stream
+    row = diag.epoch_diagnostics(
+        buffer.sample(DIAG_BATCH, gen), actor, critic, gamma=cfg.gamma,
+        reward_scale=cfg.reward_scale, alpha=cfg.alpha,
+        weight=lambda q: regulariser_weight(cfg, q),
+        distance=lambda pi, ref: regulariser_distance(cfg, pi, ref),
+        dataset_loss7=dataset.loss7(actor, cfg.supervised_eps))
+    return {"epoch": epoch, **row, "mean_abs_action": round_.mean_abs_action,
+            "mean_abs_ref": round_.mean_abs_ref}
 
 
 # ----------------------------------------------------------------------------------------------
@@ -391,6 +533,7 @@ def summarise(cfg: RacingConfig, bot: list[EpisodeResult], tests: list[EpisodeRe
         "bot_max_return": float(bot_returns.max()) if len(bot) else None,
         "epochs_tested": len(by_epoch),
         "samples": sum(r.steps for r in tests),
+        "explore_samples": int((stage_info or {}).get("explore_samples", 0)),
         "timings_s": {k: round(v, 1) for k, v in timings.items()},
         "stages": stage_info or {},
     }
@@ -474,7 +617,7 @@ def train(cfg: RacingConfig, out: Path, resume: bool = False,
     device = resolve_device(cfg.device)
     net.to(device)
     actor = Actor(cfg.feature_dim, 1, cfg.actor_hidden).to(device)
-    critic = Critic(cfg.feature_dim, 1, cfg.critic_hidden).to(device)
+    critic = Critic(cfg.feature_dim, 1, cfg.critic_hidden, cfg.critic_layer_norm).to(device)
     critic_opt = torch.optim.Adam(critic.parameters(), lr=cfg.critic_lr, fused=True)
     actor_opt = torch.optim.Adam(actor.parameters(), lr=cfg.actor_lr, fused=True)
     buffer = FeatureReplayBuffer(cfg.replay_capacity, cfg.feature_dim, 1, device=device)
@@ -482,6 +625,7 @@ def train(cfg: RacingConfig, out: Path, resume: bool = False,
     state: dict[str, Any] = {"stage": "start", "epoch": 0, "bot": [], "tests": [],
                              "timings": {}, "stage_info": {}}
 
+    acting_state: dict[str, Tensor] | None = None
     source = ckpt_path if (resume and ckpt_path.exists()) else None
     if source is None and init_from is not None:
         source = Path(init_from) / PRETRAINED
@@ -497,6 +641,7 @@ def train(cfg: RacingConfig, out: Path, resume: bool = False,
             net.freeze()
         actor.load_state_dict(ck["actor"])
         if source == ckpt_path:
+            acting_state = ck.get("acting_actor")
             critic.load_state_dict(ck["critic"])
             critic_opt.load_state_dict(ck["critic_opt"])
             actor_opt.load_state_dict(ck["actor_opt"])
@@ -507,20 +652,37 @@ def train(cfg: RacingConfig, out: Path, resume: bool = False,
                 raise ValueError(f"{source} is at stage {state['stage']!r}; --init-from needs a "
                                  "run that stopped right after pretraining")
             state = {**state, "epoch": 0, "tests": [], "tested_epoch": None, "log": []}
+    # the acting actor drives the test episodes and gives the TD target; with rl_soft_update < 1
+    # it is a moving average of the learner, otherwise the learner itself
+    acting = actor if cfg.rl_soft_update >= 1 else copy.deepcopy(actor)
+    if acting is not actor and acting_state is not None:
+        acting.load_state_dict(acting_state)
 
     def checkpoint(stage: str) -> None:
         state["stage"] = stage
         save_checkpoint({
             "config": to_dict(cfg), "state": state, "featnet": net.state_dict(),
             "actor": actor.state_dict(), "critic": critic.state_dict(),
+            "acting_actor": acting.state_dict() if acting is not actor else None,
             "critic_opt": critic_opt.state_dict(), "actor_opt": actor_opt.state_dict(),
             "buffer": buffer.state_dict(), "gen": gen.get_state(),
         }, ckpt_path)
 
     def publish() -> dict[str, Any]:
-        info = {**state["stage_info"], "epoch_log": state.get("log", [])}
-        return write_results(out, cfg, _rows(state["bot"]), _rows(state["tests"]),
-                             state["timings"], info)
+        info = {**state["stage_info"], "epoch_log": state.get("log", []),
+                "explore_samples": state.get("explore_samples", 0)}
+        summary = write_results(out, cfg, _rows(state["bot"]), _rows(state["tests"]),
+                                state["timings"], info)
+        if state.get("diagnostics"):
+            diag.write_rows(out / "diagnostics.csv", diag.DIAGNOSTIC_COLUMNS,
+                            state["diagnostics"])
+        if state.get("q_curves"):
+            diag.write_rows(out / "critic_q.csv", ("epoch", *state["q_curves"][0]),
+                            state["q_curves"])
+            diag.plot_q_curves(out / "critic_q.png", state["q_curves"],
+                               title=f"Q(x, a) of four fixed states after each epoch's updates, "
+                                     f"alpha {cfg.alpha:g}, seed {cfg.seed}")
+        return summary
 
     def done(stage: str) -> bool:
         current = state["stage"]
@@ -535,6 +697,7 @@ def train(cfg: RacingConfig, out: Path, resume: bool = False,
 
     # ---- 2. the supervised dataset
     data: dict[str, NDArray[Any]] | None = None
+    dataset: LabelledDataset | None = None
     if not done("features"):
         dataset_file = out / DATASET
         if done("dataset") and dataset_file.exists():
@@ -567,6 +730,8 @@ def train(cfg: RacingConfig, out: Path, resume: bool = False,
                 data = {k: z[k] for k in z.files}
         t0 = time.perf_counter()
         feats = compute_features(net, data["frames"])
+        dataset = LabelledDataset.build(feats, data)
+        _save_dataset(dataset, out / DATASET_FEATURES)
         state["stage_info"]["pretrain"] = pretrain_actor(cfg, actor, feats, data, gen)
         state["timings"]["pretrain"] = time.perf_counter() - t0
         checkpoint("pretrain")
@@ -587,39 +752,95 @@ def train(cfg: RacingConfig, out: Path, resume: bool = False,
         state["timings"]["dataset_in_replay"] = time.perf_counter() - t0
         checkpoint(state["stage"])
 
+    # ---- the dataset's frozen features: the RL stage's forgetting measure and batch share
+    if dataset is None:
+        dataset = _dataset_features(cfg, net, out, init_from)
+
     # ---- 5. greedy epochs: test episodes -> critic updates -> actor updates
-    envs = [make_env(cfg) for _ in range(cfg.n_testing_episodes)]
+    envs = [make_env(cfg) for _ in range(cfg.n_testing_episodes + cfg.explore_episodes)]
     log = state.setdefault("log", [])
+    rounds = state.setdefault("rounds", {})
     for epoch in range(state["epoch"], cfg.epochs + 1):
         t0 = time.perf_counter()
         if state.get("tested_epoch") != epoch:
-            tests = run_test_episodes(cfg, envs, net, actor, buffer, epoch)
-            state["tests"].extend(asdict(r) for r in tests)
+            round_ = run_test_episodes(cfg, envs, net, acting, buffer, epoch)
+            state["tests"].extend(asdict(r) for r in round_.results)
+            rounds[epoch] = {k: v for k, v in asdict(round_).items() if k != "results"}
+            if "probe_states" not in state:  # fixed states for the Q(x, a) plot
+                probe_gen = torch.Generator().manual_seed(cfg.seed)
+                state["probe_states"] = diag.pick_probe_states(buffer.sample(DIAG_BATCH,
+                                                                             probe_gen))
             state["tested_epoch"] = epoch
             state["timings"]["epochs"] = state["timings"].get("epochs", 0.0) + (
                 time.perf_counter() - t0)
             checkpoint("epochs")  # the episodes are in the buffer: a kill now loses nothing
             publish()
-        tests = [r for r in _rows(state["tests"]) if r.epoch == epoch]
+        round_ = TestRound([r for r in _rows(state["tests"]) if r.epoch == epoch],
+                           **rounds.get(epoch, {"explore_steps": 0, "mean_abs_action": math.nan,
+                                                "mean_abs_ref": math.nan}))
         t_test = time.perf_counter() - t0
         t0 = time.perf_counter()
-        entry: dict[str, Any] = {"epoch": epoch, "test_s": t_test,
-                                 "mean_reward": float(np.mean([r.total_reward for r in tests]))}
+        entry: dict[str, Any] = {"epoch": epoch, "test_s": t_test, "mean_reward": float(
+            np.mean([r.total_reward for r in round_.results]))}
         if epoch < cfg.epochs:  # the last round only measures the final actor
             t1 = time.perf_counter()
-            entry["critic_loss"] = update_critic(cfg, critic, actor, buffer, critic_opt, gen)
+            warmup = cfg.critic_warmup_steps if epoch == 0 else 0
+            entry["critic_loss"] = update_critic(cfg, critic, acting, buffer, critic_opt, gen,
+                                                 cfg.n_gd_update_critic + warmup)
             t2 = time.perf_counter()
-            entry.update(update_actor(cfg, actor, critic, buffer, actor_opt, gen))
+            entry.update(update_actor(cfg, actor, critic, buffer, actor_opt, gen, dataset,
+                                      acting, epoch * cfg.n_gd_update_actor))
             entry.update(critic_s=t2 - t1, actor_s=time.perf_counter() - t2)
         log.append(entry)
+        row = measure_epoch(cfg, epoch, acting, critic, buffer, dataset, round_)
+        row.update({k: entry[k] for k in diag.TRAINING_COLUMNS if k in entry})
+        state.setdefault("diagnostics", []).append(row)
+        curves = state.setdefault("q_curves", [])
+        curves += [{"epoch": epoch, **r} for r in
+                   diag.q_curves(critic, acting, state["probe_states"])]
+        if cfg.tensorboard:
+            _log_tensorboard(out, epoch, row, entry["mean_reward"])
         state["timings"]["epochs"] = state["timings"].get("epochs", 0.0) + (
             time.perf_counter() - t0)
+        state["explore_samples"] = sum(r["explore_steps"] for r in rounds.values())
         state["epoch"] = epoch + 1
         checkpoint("epochs")
         summary = publish()
         tqdm.write(f"epoch {epoch}: mean test reward {entry['mean_reward']:.0f} "
                    f"({100 * entry['mean_reward'] / summary['bot_mean_return']:.1f}% of the bot)")
     return publish()
+
+
+def _save_dataset(dataset: LabelledDataset, path: Path) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(asdict(dataset), tmp)
+    os.replace(tmp, path)
+
+
+def _dataset_features(cfg: RacingConfig, net: FeatureNet, out: Path,
+                      init_from: Path | None) -> LabelledDataset:
+    """The supervised dataset's frozen features: from this run's or ``init_from``'s cache file,
+    else recorded again (deterministic) and passed through the frozen network."""
+    for folder in (out, init_from):
+        if folder is not None and (Path(folder) / DATASET_FEATURES).exists():
+            return LabelledDataset(**torch.load(Path(folder) / DATASET_FEATURES))
+    data = collect_dataset(cfg)
+    dataset = LabelledDataset.build(compute_features(net, data["frames"]), data)
+    _save_dataset(dataset, out / DATASET_FEATURES)
+    return dataset
+
+
+def _log_tensorboard(out: Path, epoch: int, row: dict[str, Any], mean_reward: float) -> None:
+    try:
+        from torch.utils.tensorboard import SummaryWriter
+    except ImportError as exc:  # tensorboard is an optional extra
+        raise SystemExit("--tensorboard needs the tensorboard extra: "
+                         "pip install -e '.[tensorboard]'") from exc
+    with SummaryWriter(str(out / "tb")) as writer:
+        writer.add_scalar("charts/epoch_mean_reward", mean_reward, epoch)
+        for k, v in row.items():
+            if k != "epoch" and isinstance(v, float) and math.isfinite(v):
+                writer.add_scalar(f"diagnostics/{k}", v, epoch)
 
 
 def resolve_device(name: str) -> torch.device:
@@ -636,12 +857,12 @@ def _rows(rows: list[dict[str, Any]]) -> list[EpisodeResult]:
 def check_compatible(cfg: RacingConfig, other: RacingConfig, source: Path, same_run: bool) -> None:
     """Refuse to resume (or initialise) from a checkpoint made with another configuration."""
     mine, theirs = to_dict(cfg), to_dict(other)
-    free = {"epochs", "stop_after_pretrain", "torch_threads"}
+    free = {"epochs", "stop_after_pretrain", "torch_threads", "tensorboard"}
     if not same_run:  # --init-from: fields read only by the epochs (stage 5) may differ
         free |= {"alpha", "rho_eps", "boundary_augmentation", "n_gd_update_critic",
                  "n_gd_update_actor", "actor_lr", "critic_lr", "gamma", "reward_scale",
                  "replay_capacity", "critic_hidden", "n_testing_episodes",
-                 "dataset_in_replay"}
+                 "dataset_in_replay", *RL_OPTIONS}
     diff = sorted(k for k in mine if k not in free and mine[k] != theirs.get(k))
     if diff:
         raise ValueError(f"checkpoint {source} was made with another configuration "

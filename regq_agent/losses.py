@@ -1,7 +1,8 @@
 """The paper's formulas as plain functions of tensors.
 
-Every function here is one equation of Mukhamediev et al., "Continuous control from a
-reference actor and reward at once" (eqs (3)-(8)), or of its MuJoCo variant (Sec. III-D).
+Every function here is one equation of Kangin, D. and Pugeault, N., "Continuous Control with a
+Combination of Supervised and Reinforcement Learning", IJCNN 2018 (eqs (3)-(8)), or of its
+MuJoCo variant (Sec. III-D).
 They hold no state and no networks: the training loops (`greedy.py`, `ddpg.py`) evaluate the
 networks and pass the resulting tensors in.
 
@@ -28,7 +29,9 @@ __all__ = [
     "critic_td_loss",
     "ddpg_regularised_actor_loss",
     "exponential_decay",
+    "l2_distance",
     "regularised_actor_loss",
+    "relative_l1",
     "rho",
     "supervised_loss",
     "td_target",
@@ -95,6 +98,45 @@ def rho(pi: Tensor, ref: Tensor, eps: float = 1e-4) -> Tensor:
         raise ValueError(f"eps must be > 0, got {eps}")
     ref = ref.detach()
     return (pi - ref).pow(2).sum(dim=1) / (ref.pow(2).sum(dim=1) + eps)
+
+
+def relative_l1(pi: Tensor, ref: Tensor, eps: float = 1e-2) -> Tensor:
+    """Eq. (7) per sample: ``sum_j |pi[b, j] - ref[b, j]| / (|ref[b, j]| + eps)``.
+
+    :func:`supervised_loss` is its batch mean; this per-sample form lets eq. (7) stand in for
+    rho in the actor's regulariser (``rho_form="loss7"``).
+
+    Args:
+        pi: actor output, ``(B, d)``.
+        ref: reference action, ``(B, d)``; treated as a constant.
+        eps: eq. (7)'s epsilon.
+
+    Returns:
+        Tensor of shape ``(B,)``.
+    """
+    _check_ndim("pi", pi, 2, "(B, d)")
+    _check_ndim("ref", ref, 2, "(B, d)")
+    _check_same_shape("pi", pi, "ref", ref)
+    if eps <= 0:
+        raise ValueError(f"eps must be > 0, got {eps}")
+    ref = ref.detach()
+    return ((pi - ref).abs() / (ref.abs() + eps)).sum(dim=1)
+
+
+def l2_distance(pi: Tensor, ref: Tensor) -> Tensor:
+    """Squared L2 distance ``||pi[b] - ref[b]||^2`` per sample, the rho of Sec. III-D.
+
+    Args:
+        pi: actor output, ``(B, d)``.
+        ref: reference action, ``(B, d)``; treated as a constant.
+
+    Returns:
+        Tensor of shape ``(B,)``.
+    """
+    _check_ndim("pi", pi, 2, "(B, d)")
+    _check_ndim("ref", ref, 2, "(B, d)")
+    _check_same_shape("pi", pi, "ref", ref)
+    return (pi - ref.detach()).pow(2).sum(dim=1)
 
 
 def td_target(reward: Tensor, q_next: Tensor, gamma: float, done: Tensor | None = None) -> Tensor:

@@ -118,6 +118,7 @@ class Critic(nn.Module):
         feature_dim: ``F`` (1001).
         action_dim: ``d``.
         hidden: widths of FC1, FC2, ... (Table I: ``(2005, 2005)``).
+        layer_norm: a ``LayerNorm`` after each hidden layer, before its ReLU (not in the paper).
 
     ``forward(feat (B, F), prev_feat (B, F), action (B, d), prev_action (B, d)) -> (B,)``.
     """
@@ -127,13 +128,14 @@ class Critic(nn.Module):
         feature_dim: int = 1001,
         action_dim: int = 1,
         hidden: Sequence[int] = PAPER_CRITIC_HIDDEN,
+        layer_norm: bool = False,
     ) -> None:
         super().__init__()
         _check_dims(feature_dim, action_dim)
         self.feature_dim = feature_dim
         self.action_dim = action_dim
         self.hidden = _check_widths(hidden)
-        self.net = _mlp(2 * feature_dim + 2 * action_dim, self.hidden, 1)
+        self.net = _mlp(2 * feature_dim + 2 * action_dim, self.hidden, 1, layer_norm)
 
     def forward(
         self, feat: Tensor, prev_feat: Tensor, action: Tensor, prev_action: Tensor

@@ -1,0 +1,184 @@
+"""Per-epoch diagnostics of the racing agent's RL stage: why a run went up or down.
+
+After each epoch's updates :func:`epoch_diagnostics` measures, on a fixed-size sample of the
+replay buffer drawn with its own generator (so the training's random stream is untouched):
+
+* ``td_error_rms``: root-mean-square TD error ``Q(x, c) - r - gamma Q(x', pi(x'))`` (reward
+  units after ``reward_scale``);
+* ``q_pi_mean`` and ``q_ref_mean``: ``Q(x, pi(x))`` and ``Q(x, ref(x))``; ``share_w_pos``: the
+  share of states with ``Q(x, ref(x)) > 0`` (where eq. (4)'s weight pulls towards the bot);
+* ``grad_q_norm`` and ``grad_reg_norm``: Frobenius norms of the gradients of the actor loss's
+  two terms, ``-mean Q(x, pi)`` and ``alpha mean w rho``, with respect to the actor output
+  ``pi`` (``(B, d)``), and ``grad_ratio = grad_reg_norm / grad_q_norm``;
+* ``share_dq_towards_zero``: share of states where ``dQ/da`` at ``pi`` points towards the
+  zero action (``<dQ/da, pi> < 0``): the critic pulling the steering straight;
+* ``dataset_loss7``: loss (7) of the acting actor on the whole supervised dataset (it rises when
+  the RL stage forgets what pretraining taught);
+
+and the epoch's test episodes give ``mean_abs_action`` and ``mean_abs_ref`` (mean ``|pi|`` driven
+and the bot's ``|ref|`` on the same states). :func:`q_curves` evaluates ``Q(x, a)`` over
+``a in [-1, 1]`` for a few fixed states (the paper's Figs. 4-5), plotted by :func:`plot_q_curves`.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from regq_agent.buffer import FeatureBatch
+from regq_agent.losses import supervised_loss
+from regq_agent.networks import Actor, Critic
+
+#: ``diagnostics.csv`` columns, in order; the training means are empty in the last row.
+DIAGNOSTIC_COLUMNS = (
+    "epoch", "critic_loss", "actor_q", "reg", "td_error_rms", "q_pi_mean", "q_ref_mean",
+    "share_w_pos", "grad_q_norm", "grad_reg_norm", "grad_ratio", "share_dq_towards_zero",
+    "mean_abs_action", "mean_abs_ref", "dataset_loss7",
+)  # fmt: skip
+#: Columns that exist only for epochs followed by updates.
+TRAINING_COLUMNS = ("critic_loss", "actor_q", "reg")
+#: Actions at which :func:`q_curves` evaluates the critic.
+CURVE_ACTIONS = torch.linspace(-1.0, 1.0, 101)
+
+
+def epoch_diagnostics(
+    batch: FeatureBatch, actor: Actor, critic: Critic, *, gamma: float, reward_scale: float,
+    alpha: float, weight: Callable[[Tensor], Tensor], distance: Callable[[Tensor, Tensor], Tensor],
+    dataset_loss7: float,
+) -> dict[str, float]:
+    """The critic and actor columns of one ``diagnostics.csv`` row (see the module docstring).
+
+    Args:
+        batch: replay sample, ``B`` rows.
+        actor: the acting actor (the one the test episodes drive).
+        critic: the critic after the epoch's updates.
+        gamma, reward_scale: the TD target's discount and reward factor.
+        alpha: the regulariser weight of eq. (4).
+        weight: ``Q(x, ref) (B,) -> w (B,)`` as the actor loss uses it.
+        distance: ``(pi (B, d), ref (B, d)) -> rho (B,)`` as the actor loss uses it.
+        dataset_loss7: loss (7) of ``actor`` on the supervised dataset (computed by the caller).
+    """
+    with torch.no_grad():
+        q = critic(batch.feat, batch.prev_feat, batch.action, batch.prev_action)
+        q_next = critic(batch.next_feat, batch.next_prev_feat,
+                        actor(batch.next_feat, batch.next_prev_feat), batch.next_prev_action)
+        td = q - (batch.reward * reward_scale + gamma * (1.0 - batch.terminated) * q_next)
+        q_ref = critic(batch.feat, batch.prev_feat, batch.ref_action, batch.prev_action)
+        pi = actor(batch.feat, batch.prev_feat)
+    a = pi.clone().requires_grad_(True)
+    q_pi = critic(batch.feat, batch.prev_feat, a, batch.prev_action)
+    (grad_q,) = torch.autograd.grad(-q_pi.mean(), a)
+    a_reg = pi.clone().requires_grad_(True)
+    reg = alpha * (weight(q_ref) * distance(a_reg, batch.ref_action)).mean()
+    (grad_reg,) = torch.autograd.grad(reg, a_reg) if reg.requires_grad else (
+        torch.zeros_like(pi),)
+    gq, gr = float(grad_q.norm()), float(grad_reg.norm())
+    # dQ/da = -B * grad_q; it points towards 0 where <dQ/da, pi> < 0
+    towards_zero = ((-grad_q * pi).sum(dim=1) < 0).float().mean()
+    return {
+        "td_error_rms": float(td.pow(2).mean().sqrt()),
+        "q_pi_mean": float(q_pi.detach().mean()),
+        "q_ref_mean": float(q_ref.mean()),
+        "share_w_pos": float((q_ref > 0).float().mean()),
+        "grad_q_norm": gq,
+        "grad_reg_norm": gr,
+        "grad_ratio": gr / gq if gq > 0 else math.inf,
+        "share_dq_towards_zero": float(towards_zero),
+        "dataset_loss7": dataset_loss7,
+    }
+
+
+def dataset_loss(actor: Actor, feat: Tensor, prev_feat: Tensor, labels: Tensor, eps: float,
+                 chunk: int = 2048) -> float:
+    """Loss (7) of ``actor`` on a whole dataset (features ``(N, F)``, labels ``(N, d)``)."""
+    with torch.no_grad():
+        preds = [actor(feat[i:i + chunk].float(), prev_feat[i:i + chunk].float())
+                 for i in range(0, len(feat), chunk)]
+    return float(supervised_loss(torch.cat(preds), labels, eps))
+
+
+def pick_probe_states(batch: FeatureBatch, k: int = 4) -> dict[str, Tensor]:
+    """``k`` states of a replay sample spread over the bot's steering, for :func:`q_curves`.
+
+    The states at the 5%, 35%, 65% and 95% quantiles (for ``k = 4``) of the first reference
+    action component: hard left, mild left, mild right, hard right on the racing task.
+    """
+    order = torch.argsort(batch.ref_action[:, 0])
+    n = len(order)
+    picks = order[[min(n - 1, int((0.05 + 0.9 * j / max(1, k - 1)) * n)) for j in range(k)]]
+    return {"feat": batch.feat[picks].clone(), "prev_feat": batch.prev_feat[picks].clone(),
+            "prev_action": batch.prev_action[picks].clone(),
+            "ref_action": batch.ref_action[picks].clone()}
+
+
+def q_curves(critic: Critic, actor: Actor, states: Mapping[str, Tensor]) -> list[dict[str, Any]]:
+    """``Q(x, a)`` over :data:`CURVE_ACTIONS` (first action component; others at the actor's).
+
+    Returns one row per (state, action): ``state``, ``ref_action``, ``actor_action``,
+    ``action``, ``q``.
+    """
+    rows = []
+    with torch.no_grad():
+        pi = actor(states["feat"], states["prev_feat"])
+        m = len(CURVE_ACTIONS)
+        for s in range(len(pi)):
+            actions = pi[s].repeat(m, 1)
+            actions[:, 0] = CURVE_ACTIONS
+            q = critic(states["feat"][s].repeat(m, 1), states["prev_feat"][s].repeat(m, 1),
+                       actions, states["prev_action"][s].repeat(m, 1))
+            rows += [{"state": s, "ref_action": float(states["ref_action"][s, 0]),
+                      "actor_action": float(pi[s, 0]), "action": float(a), "q": float(v)}
+                     for a, v in zip(CURVE_ACTIONS, q, strict=True)]
+    return rows
+
+
+def write_rows(path: Path, columns: Sequence[str], rows: Sequence[Mapping[str, Any]]) -> None:
+    """Write ``rows`` as CSV to ``path`` atomically (a temporary file, then a rename)."""
+    tmp = path.with_name(path.name + ".tmp")
+    with tmp.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(columns), extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(rows)
+    tmp.replace(path)
+
+
+def plot_q_curves(path: Path, rows: Sequence[Mapping[str, Any]], title: str = "") -> None:
+    """Figs. 4-5 style: ``Q(x, a)`` against ``a`` per probe state, one line per epoch.
+
+    Args:
+        path: PNG file to write.
+        rows: :func:`q_curves` rows with an ``epoch`` key added.
+        title: figure title.
+    """
+    from regq_agent.plots import _save, plt
+
+    states = sorted({r["state"] for r in rows})
+    epochs = sorted({r["epoch"] for r in rows})
+    fig, axes = plt.subplots(1, len(states), figsize=(3.2 * len(states), 3.2), dpi=110,
+                             squeeze=False)
+    cmap = plt.get_cmap("viridis")
+    for ax, s in zip(axes[0], states, strict=True):
+        for j, e in enumerate(epochs):
+            pts = [r for r in rows if r["state"] == s and r["epoch"] == e]
+            color = cmap(j / max(1, len(epochs) - 1))
+            ax.plot([r["action"] for r in pts], [r["q"] for r in pts], color=color, lw=1.2,
+                    label=f"epoch {e}")
+            pi = pts[0]["actor_action"]
+            q_at = float(np.interp(pi, [r["action"] for r in pts], [r["q"] for r in pts]))
+            ax.plot([pi], [q_at], "o", color=color, ms=3)
+        ax.axvline(pts[0]["ref_action"], color="k", ls="--", lw=1, label="bot's action")
+        ax.set_xlabel("steering action a")
+        ax.set_title(f"state {s}", fontsize=9)
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("Q(x, a) (dots: the actor's action)")
+    axes[0][-1].legend(fontsize=6)
+    if title:
+        fig.suptitle(title, fontsize=9)
+    _save(fig, path)
