@@ -89,6 +89,7 @@ from regq_agent.losses import (
     td_target,
 )
 from regq_agent.networks import MLPActor, MLPCritic
+from regq_envs.rollout import run_episodes
 
 __all__ = [
     "FIG6_ENVS",
@@ -445,15 +446,8 @@ class LiveActor:
 
 def evaluate_policy(env: gym.Env[Any, Any], policy: Any, episodes: int, seed: int) -> np.ndarray:
     """Returns of ``episodes`` episodes of ``policy(obs) -> env action``; seeds ``seed + k``."""
-    returns = np.zeros(episodes)
-    for k in range(episodes):
-        obs, _ = env.reset(seed=seed + k)
-        done = False
-        while not done:
-            obs, reward, terminated, truncated, _ = env.step(policy(obs))
-            returns[k] += float(reward)
-            done = terminated or truncated
-    return returns
+    records = run_episodes(env, lambda obs, info: policy(obs), range(seed, seed + episodes))
+    return np.array([r.total_reward for r in records])
 
 
 def _write_eval_csv(path: Path, rows: list[dict[str, Any]]) -> None:

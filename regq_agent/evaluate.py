@@ -13,14 +13,13 @@ from typing import Any
 import cv2
 import numpy as np
 import torch
-from tqdm import tqdm
 
-import regq_envs  # noqa: F401
 from regq_agent.checkpoint import load_checkpoint
 from regq_agent.config import RacingConfig, from_dict
 from regq_agent.features import FeatureNet
 from regq_agent.greedy import CHECKPOINT, make_env
 from regq_agent.networks import Actor
+from regq_envs.rollout import run_episode
 
 
 def load_policy(run: Path) -> tuple[RacingConfig, FeatureNet, Actor, str]:
@@ -34,9 +33,28 @@ def load_policy(run: Path) -> tuple[RacingConfig, FeatureNet, Actor, str]:
     net.load_state_dict(ck["featnet"])
     net.freeze()
     actor = Actor(cfg.feature_dim, 1, cfg.actor_hidden)
-    actor.load_state_dict(ck["actor"])
+    actor.load_state_dict(ck.get("acting_actor") or ck["actor"])  # the actor the tests drove
     actor.eval()
     return cfg, net, actor, stage
+
+
+class SiameseActorPolicy:
+    """A run's actor as a :mod:`regq_envs.rollout` policy: frozen features of the current and
+    the previous frame (the current one again at an episode's start) -> steering."""
+
+    def __init__(self, net: FeatureNet, actor: Actor) -> None:
+        self.net, self.actor = net, actor
+        self._feat: torch.Tensor | None = None
+
+    def reset(self, seed: int) -> None:
+        self._feat = None
+
+    def __call__(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
+        feat = self.net.features(obs[None])
+        prev = feat if self._feat is None else self._feat
+        self._feat = feat
+        with torch.no_grad():
+            return self.actor(feat, prev)[0].numpy()
 
 
 def evaluate(
@@ -58,24 +76,15 @@ def evaluate(
                                  env.metadata["render_fps"], (480, 480))
         if not writer.isOpened():
             raise RuntimeError(f"OpenCV cannot write {video}")
+    policy = SiameseActorPolicy(net, actor)
     results = []
     for k in range(episodes):
-        obs, info = env.reset(seed=seed + k)
-        feat = net.features(obs[None])
-        prev = feat
-        total = 0.0
-        for _ in tqdm(range(steps), desc=f"episode {k}", unit="step", leave=False):
-            with torch.no_grad():
-                action = actor(feat, prev)[0].numpy()
-            obs, reward, terminated, truncated, info = env.step(action)
-            total += float(reward)
-            prev, feat = feat, net.features(obs[None])
-            if writer is not None and k == 0:
-                writer.write(cv2.cvtColor(env.render(), cv2.COLOR_RGB2BGR))
-            if terminated or truncated:
-                break
-        results.append({"seed": seed + k, "total_reward": round(total, 2), "laps": info["lap"],
-                        "recoveries": info["recoveries"]})
+        on_frame = None if (writer is None or k > 0) else (
+            lambda frame, w=writer: w.write(cv2.cvtColor(frame, cv2.COLOR_RGB2BGR)))
+        rec = run_episode(env, policy, seed + k, max_steps=steps, on_frame=on_frame,
+                          progress=True)
+        results.append({"seed": rec.seed, "total_reward": round(rec.total_reward, 2),
+                        "laps": rec.laps, "recoveries": rec.recoveries})
     if writer is not None:
         writer.release()
     summary = {"run": str(run), "stage": stage, "track": str(track or cfg.track),

@@ -57,7 +57,7 @@ from regq_agent.losses import (
     td_target,
 )
 from regq_agent.networks import Actor, Critic
-from regq_envs.play import run_episode  # also registers RegQRacing-v0
+from regq_envs.rollout import reference_policy, run_episode, run_lockstep
 
 #: config fields read only by the RL stage's options (free to differ under --init-from)
 RL_OPTIONS = ("rho_form", "weight_form", "boundary_weight", "critic_warmup_steps",
@@ -112,9 +112,9 @@ def run_bot_episodes(cfg: RacingConfig) -> list[EpisodeResult]:
     results = []
     for k in tqdm(range(cfg.n_bot_episodes), desc="bot baseline", unit="episode"):
         seed = episode_seed(cfg, -1, k)
-        ep = run_episode(env, "bot", seed, progress=False)
-        results.append(EpisodeResult(-1, k, seed, ep["total_reward"], ep["steps"],
-                                     ep["recoveries"], ep["laps"]))
+        ep = run_episode(env, reference_policy, seed)
+        results.append(EpisodeResult(-1, k, seed, ep.total_reward, ep.steps, ep.recoveries,
+                                     ep.laps))
     return results
 
 
@@ -154,18 +154,28 @@ def collect_dataset(cfg: RacingConfig) -> dict[str, NDArray[Any]]:
     actions = np.empty_like(labels)
     rewards = np.empty(n, dtype=np.float32)
     is_first = np.zeros(n, dtype=bool)
-    obs, info = env.reset(seed=cfg.seed + 10_000)
-    is_first[0] = True
     noise = steering_noise(rng, n, labels.shape[1], cfg.dataset_steer_noise,
                            cfg.dataset_noise_corr_s)
-    for t in tqdm(range(n), desc="dataset", unit="step"):
-        frames[t] = obs
-        labels[t] = info["reference_action"]
+    t = 0
+
+    def noisy_bot(obs: NDArray[np.uint8], info: dict[str, Any]) -> NDArray[np.float32]:
+        frames[t], labels[t] = obs, info["reference_action"]
         actions[t] = np.clip(labels[t] + noise[t], -1.0, 1.0)
-        obs, rewards[t], terminated, truncated, info = env.step(actions[t])
-        if (terminated or truncated) and t + 1 < n:
-            obs, info = env.reset(seed=cfg.seed + 10_001 + t)
-            is_first[t + 1] = True
+        return actions[t]
+
+    def record(_obs: Any, _action: Any, reward: float, _info: dict[str, Any]) -> None:
+        nonlocal t
+        rewards[t] = reward
+        t += 1
+        bar.update(1)
+
+    bar = tqdm(total=n, desc="dataset", unit="step")
+    seed = cfg.seed + 10_000
+    while t < n:  # episodes of dataset_episode_steps; the next one's seed follows the step index
+        is_first[t] = True
+        run_episode(env, noisy_bot, seed, max_steps=n - t, on_step=record)
+        seed = cfg.seed + 10_000 + t
+    bar.close()
     return {"frames": frames, "labels": labels, "actions": actions, "rewards": rewards,
             "is_first": is_first}
 
@@ -296,6 +306,49 @@ class TestRound:
     mean_abs_ref: float  #: the bot's mean |reference action| on the same states
 
 
+class LockstepActor:
+    """The siamese actor as a batch policy over N lockstep envs, recording what it sees.
+
+    After the episodes: ``feats`` ``(steps + 1, N, F)`` float16 (every frame's features),
+    ``actions`` and ``ref_actions`` ``(steps, N, d)``, ``rewards`` ``(steps, N)``. ``noise``
+    ``(steps, N, d)`` is added to the actor's action (clipped to [-1, 1]) where non-zero.
+    """
+
+    def __init__(self, net: FeatureNet, actor: Actor, steps: int, noise: NDArray[np.float32]
+                 ) -> None:
+        self.net, self.actor, self.noise = net, actor, noise
+        n, d = noise.shape[1], noise.shape[2]
+        self.noisy = bool(np.any(noise))
+        self.actions = np.empty((steps, n, d), dtype=np.float32)
+        self.ref_actions = np.empty((steps, n, d), dtype=np.float32)
+        self.rewards = np.zeros((steps, n), dtype=np.float32)
+        self.feats = torch.empty(0)
+        self.t = 0
+        self._feat = self._prev = torch.empty(0)
+
+    def __call__(self, obs: NDArray[np.uint8], infos: list[dict[str, Any]]) -> NDArray[np.float32]:
+        t = self.t
+        if t == 0:  # the first frame: previous frame = current frame
+            self._feat = self._prev = self.net.features(obs)
+            self.feats = torch.empty((len(self.actions) + 1, *self._feat.shape),
+                                     dtype=torch.float16)
+            self.feats[0] = self._feat.cpu()
+        with torch.no_grad():
+            a = self.actor(self._feat, self._prev).cpu().numpy()
+        a = np.clip(a + self.noise[t], -1.0, 1.0) if self.noisy else a
+        self.actions[t] = a
+        self.ref_actions[t] = np.stack([i["reference_action"] for i in infos])
+        return a
+
+    def on_step(self, t: int, _actions: NDArray[Any], obs: NDArray[np.uint8],
+                rewards: NDArray[np.float32], _infos: list[dict[str, Any]]) -> None:
+        """:func:`run_lockstep`'s hook: the new frames' features become the current ones."""
+        self.rewards[t] = rewards
+        self._prev, self._feat = self._feat, self.net.features(obs)
+        self.feats[t + 1] = self._feat.cpu()
+        self.t = t + 1
+
+
 def run_test_episodes(
     cfg: RacingConfig, envs: list[gym.Env], net: FeatureNet, actor: Actor,
     buffer: FeatureReplayBuffer | None, epoch: int,
@@ -309,11 +362,6 @@ def run_test_episodes(
     n, steps = len(envs), cfg.l_testing_episodes
     n_test = cfg.n_testing_episodes
     seeds = [episode_seed(cfg, epoch, k) for k in range(n)]
-    first = [env.reset(seed=s) for env, s in zip(envs, seeds, strict=True)]
-    obs = np.stack([o for o, _ in first])
-    refs = np.stack([i["reference_action"] for _, i in first])
-    feats = net.features(obs)
-    prev_feats = feats
     d = envs[0].action_space.shape[0]
     noise = np.zeros((steps, n, d), dtype=np.float32)
     if n > n_test:  # one noise stream per exploration episode, seeded by (seed, epoch)
@@ -321,37 +369,22 @@ def run_test_episodes(
         for k in range(n_test, n):
             noise[:, k] = steering_noise(rng, steps, d, cfg.explore_steer_noise,
                                          cfg.dataset_noise_corr_s)
-    all_feats = torch.empty((steps + 1, n, feats.shape[1]), dtype=torch.float16)
-    all_feats[0] = feats.cpu()
-    actions = np.empty((steps, n, d), dtype=np.float32)
-    ref_actions = np.empty((steps, n, d), dtype=np.float32)
-    rewards = np.zeros((steps, n), dtype=np.float32)
-    infos: list[dict[str, Any]] = [{} for _ in range(n)]
+    driver = LockstepActor(net, actor, steps, noise)
     actor.eval()
-    for t in tqdm(range(steps), desc=f"epoch {epoch} test episodes", unit="step", leave=False):
-        with torch.no_grad():
-            a = actor(feats, prev_feats).cpu().numpy()
-        a = np.clip(a + noise[t], -1.0, 1.0) if n > n_test else a
-        actions[t], ref_actions[t] = a, refs
-        for k, env in enumerate(envs):
-            o, r, _, _, infos[k] = env.step(a[k])
-            obs[k] = o
-            rewards[t, k] = r
-            refs[k] = infos[k]["reference_action"]
-        prev_feats, feats = feats, net.features(obs)
-        all_feats[t + 1] = feats.cpu()
+    records = run_lockstep(envs, driver, seeds, steps, on_step=driver.on_step,
+                           desc=f"epoch {epoch} test episodes")
     actor.train()
     results = []
-    for k in range(n):
+    for k, rec in enumerate(records):
         if buffer is not None:
-            buffer.add_episode(all_feats[:, k], actions[:, k], ref_actions[:, k], rewards[:, k])
+            buffer.add_episode(driver.feats[:, k], driver.actions[:, k],
+                               driver.ref_actions[:, k], driver.rewards[:, k])
         if k < n_test:
-            results.append(EpisodeResult(epoch, k, seeds[k],
-                                         float(rewards[:, k].sum(dtype=np.float64)), steps,
-                                         infos[k]["recoveries"], infos[k]["lap"]))
+            results.append(EpisodeResult(epoch, k, rec.seed, rec.total_reward, rec.steps,
+                                         rec.recoveries, rec.laps))
     return TestRound(results, (n - n_test) * steps,
-                     float(np.abs(actions[:, :n_test]).mean()),
-                     float(np.abs(ref_actions[:, :n_test]).mean()))
+                     float(np.abs(driver.actions[:, :n_test]).mean()),
+                     float(np.abs(driver.ref_actions[:, :n_test]).mean()))
 
 
 # ----------------------------------------------------------------------------------------------

@@ -32,22 +32,15 @@ import gymnasium as gym
 import numpy as np
 
 import regq_envs  # noqa: F401
-from regq_envs.play import run_episode
+from regq_envs.rollout import reference_policy, run_episode, run_episodes
 
 
 def evaluate_policy(model: Any, env: gym.Env, episodes: int, seed: int) -> list[float]:
-    """Total reward of ``episodes`` deterministic episodes of an SB3 model."""
-    totals = []
-    for k in range(episodes):
-        obs, _ = env.reset(seed=seed + k)
-        total, done = 0.0, False
-        while not done:
-            action, _ = model.predict(obs, deterministic=True)
-            obs, reward, terminated, truncated, _ = env.step(action)
-            total += float(reward)
-            done = terminated or truncated
-        totals.append(total)
-    return totals
+    """Total reward of ``episodes`` deterministic episodes of an SB3 model (seeds ``seed + k``)."""
+    def policy(obs: Any, info: dict[str, Any]) -> Any:
+        return model.predict(obs, deterministic=True)[0]
+
+    return [r.total_reward for r in run_episodes(env, policy, range(seed, seed + episodes))]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -92,7 +85,7 @@ def main(argv: list[str] | None = None) -> int:
         return gym.make("RegQRacing-v0", track=args.track, max_episode_steps=args.episode_steps)
 
     env, eval_env = make(), make()
-    bot = [run_episode(eval_env, "bot", 10_000 + k, progress=False)["total_reward"]
+    bot = [run_episode(eval_env, reference_policy, 10_000 + k).total_reward
            for k in range(args.eval_episodes)]
     bot_mean = float(np.mean(bot))
     if model_file.exists():

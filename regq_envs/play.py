@@ -14,44 +14,13 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
-from typing import Any
 
 import cv2
 import gymnasium as gym
 import numpy as np
-from tqdm import tqdm
 
 import regq_envs  # noqa: F401  (registers the ids)
-
-
-def run_episode(
-    env: gym.Env[Any, Any],
-    policy: str,
-    seed: int,
-    writer: cv2.VideoWriter | None = None,
-    progress: bool = True,
-) -> dict[str, Any]:
-    """Run one episode to truncation; returns its total reward, laps, lap times, recoveries."""
-    obs, info = env.reset(seed=seed)
-    env.action_space.seed(seed)
-    total, steps, lap_times = 0.0, 0, []
-    done = False
-    bar = tqdm(desc=f"episode seed={seed}", unit="step", disable=not progress,
-               total=env.spec.max_episode_steps if env.spec else None)
-    while not done:
-        action = info["reference_action"] if policy == "bot" else env.action_space.sample()
-        obs, reward, terminated, truncated, info = env.step(action)
-        total += float(reward)
-        steps += 1
-        if info["lap_time_s"] is not None and (not lap_times or info["lap"] > len(lap_times)):
-            lap_times.append(round(float(info["lap_time_s"]), 2))
-        if writer is not None:
-            writer.write(cv2.cvtColor(env.render(), cv2.COLOR_RGB2BGR))
-        bar.update(1)
-        done = terminated or truncated
-    bar.close()
-    return {"seed": seed, "total_reward": total, "steps": steps, "laps": info["lap"],
-            "lap_times_s": lap_times, "recoveries": info["recoveries"], "last_obs": obs}
+from regq_envs.rollout import RandomPolicy, reference_policy, run_episode
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -84,16 +53,20 @@ def main(argv: list[str] | None = None) -> int:
                                      env.metadata["render_fps"], (480, 480))
             if not writer.isOpened():
                 raise RuntimeError(f"OpenCV cannot write {video} (no mp4v codec?)")
-        res = run_episode(env, args.policy, args.seed + k, writer)
+        policy = reference_policy if args.policy == "bot" else RandomPolicy(env.action_space)
+        on_frame = None if writer is None else (
+            lambda frame, w=writer: w.write(cv2.cvtColor(frame, cv2.COLOR_RGB2BGR)))
+        rec = run_episode(env, policy, args.seed + k, on_frame=on_frame, progress=True)
         if writer is not None:
             writer.release()
             cv2.imwrite(str(args.out / f"{name}_view.png"),
                         cv2.cvtColor(env.render(), cv2.COLOR_RGB2BGR))
-            big = cv2.resize(res["last_obs"], None, fx=4, fy=4, interpolation=cv2.INTER_NEAREST)
+            big = cv2.resize(rec.last_obs, None, fx=4, fy=4, interpolation=cv2.INTER_NEAREST)
             cv2.imwrite(str(args.out / f"{name}_obs.png"), cv2.cvtColor(big, cv2.COLOR_RGB2BGR))
             print(f"wrote {video}")
-        res.pop("last_obs")
-        res["total_reward"] = round(res["total_reward"], 2)
+        res = {"seed": rec.seed, "total_reward": round(rec.total_reward, 2), "steps": rec.steps,
+               "laps": rec.laps, "lap_times_s": list(rec.lap_times_s),
+               "recoveries": rec.recoveries}
         results.append(res)
         print(json.dumps(res))
     totals = np.array([r["total_reward"] for r in results])

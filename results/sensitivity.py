@@ -25,26 +25,37 @@ import numpy as np
 
 from regq_agent.config import PRESETS
 from regq_agent.greedy import make_env, steering_noise
+from regq_envs.rollout import run_episode
 
 HERE = Path(__file__).resolve().parent
 SEEDS = (0, 1, 2)
 
 
+class AlteredBot:
+    """The bot's steering scaled by ``gain`` plus ``noise[t]``, or uniform random steering
+    (``random``), clipped to [-1, 1]; a :mod:`regq_envs.rollout` policy."""
+
+    def __init__(self, gain: float = 1.0, noise: np.ndarray | None = None,
+                 random: bool = False) -> None:
+        self.gain, self.noise, self.random = gain, noise, random
+
+    def reset(self, seed: int) -> None:
+        self.rng, self.t = np.random.default_rng(200 + seed), 0
+
+    def __call__(self, obs: np.ndarray, info: dict) -> np.ndarray:
+        steer = self.gain * info["reference_action"]
+        if self.noise is not None:
+            steer = steer + self.noise[self.t]
+        if self.random:
+            steer = self.rng.uniform(-1.0, 1.0, size=steer.shape)
+        self.t += 1
+        return np.clip(steer, -1.0, 1.0).astype(np.float32)
+
+
 def episode(env: gym.Env, seed: int, gain: float = 1.0, noise: np.ndarray | None = None,
             random: bool = False) -> float:
-    """Total reward of one episode of the altered bot (``random``: uniform steering instead)."""
-    _, info = env.reset(seed=seed)
-    rng = np.random.default_rng(200 + seed)
-    total = 0.0
-    for t in range(3000):
-        steer = gain * info["reference_action"]
-        if noise is not None:
-            steer = steer + noise[t]
-        if random:
-            steer = rng.uniform(-1.0, 1.0, size=steer.shape)
-        _, reward, _, _, info = env.step(np.clip(steer, -1.0, 1.0).astype(np.float32))
-        total += reward
-    return total
+    """Total reward of one 3000-step episode of the altered bot."""
+    return run_episode(env, AlteredBot(gain, noise, random), seed, max_steps=3000).total_reward
 
 
 def main() -> None:
