@@ -1,8 +1,8 @@
 """Atomic checkpoints.
 
-:func:`save_checkpoint` writes a dict with ``torch.save`` to a temporary file in the target's
-directory, flushes and fsyncs it, then renames it over the target with ``os.replace`` (atomic on
-POSIX and Windows) and fsyncs the directory. A run killed at any moment leaves either the old
+:func:`save_checkpoint` writes a dict with ``torch.save`` through the project's atomic writer
+(:func:`regq_envs.atomic.atomic_write`: a temporary file in the target's folder, fsynced, then
+renamed over the target). A run killed at any moment leaves either the old
 checkpoint or the new one, never a half-written file. :func:`load_checkpoint` turns every way a
 file can be unusable into one :class:`CheckpointError` that names the file.
 
@@ -15,14 +15,14 @@ file can be unusable into one :class:`CheckpointError` that names the file.
 
 from __future__ import annotations
 
-import contextlib
 import os
 import pickle
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import torch
+
+from regq_envs.atomic import atomic_write
 
 __all__ = ["CheckpointError", "load_checkpoint", "save_checkpoint"]
 
@@ -34,20 +34,6 @@ class CheckpointError(RuntimeError):
         self.path = Path(path)
         self.problem = problem
         super().__init__(f"checkpoint {self.path}: {problem}")
-
-
-def _fsync_dir(directory: Path) -> None:
-    # Makes the rename itself durable; not supported on every platform/filesystem.
-    try:
-        fd = os.open(directory, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
 
 
 def save_checkpoint(state: dict[str, Any], path: str | os.PathLike[str]) -> None:
@@ -69,21 +55,7 @@ def save_checkpoint(state: dict[str, Any], path: str | os.PathLike[str]) -> None
             else ""
         )
         raise TypeError(f"checkpoint state must be a dict, got {type(state).__name__}{hint}")
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    tmp = Path(tmp_name)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            torch.save(state, f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            tmp.unlink()
-        raise
-    _fsync_dir(path.parent)
+    atomic_write(path, lambda f: torch.save(state, f))
 
 
 def load_checkpoint(

@@ -89,6 +89,7 @@ from regq_agent.losses import (
     td_target,
 )
 from regq_agent.networks import MLPActor, MLPCritic
+from regq_envs.atomic import write_csv, write_json
 from regq_envs.rollout import run_episodes
 
 __all__ = [
@@ -452,18 +453,7 @@ def evaluate_policy(env: gym.Env[Any, Any], policy: Any, episodes: int, seed: in
 
 def _write_eval_csv(path: Path, rows: list[dict[str, Any]]) -> None:
     """Rewrite the whole CSV atomically from the rows held in the checkpoint."""
-    import io
-
-    text = io.StringIO()
-    writer = csv.DictWriter(text, fieldnames=EVAL_FIELDS, lineterminator="\n")
-    writer.writeheader()
-    writer.writerows(rows)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    with open(tmp, "w") as f:
-        f.write(text.getvalue())
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    write_csv(path, EVAL_FIELDS, rows, lineterminator="\n")
 
 
 def _plot_eval(path: Path, rows: list[dict[str, Any]], title: str, ref_mean: float | None) -> None:
@@ -671,7 +661,7 @@ def train(cfg: DDPGConfig, command: str | None = None) -> dict[str, Any]:
                    "command": command or shlex.join([sys.executable, *sys.argv]),
                    "obs_dim": obs_dim, "act_dim": act_dim, "torch": torch.__version__,
                    "gymnasium": gym.__version__, "code_version": _code_version()}
-    (out / "config.json").write_text(json.dumps(config_json, indent=2) + "\n")
+    write_json(out / "config.json", config_json)
     writer = None
     if cfg.tensorboard:
         from torch.utils.tensorboard import SummaryWriter
@@ -839,9 +829,9 @@ def train(cfg: DDPGConfig, command: str | None = None) -> dict[str, Any]:
     _plot_eval(out / "eval.png", eval_rows, f"{_base_id(cfg.env)}  alpha={cfg.alpha}  "
                f"seed={cfg.seed}", reference_mean_return(reference))
     sps = (step - steps_at_start) / max(time.perf_counter() - time_at_start - eval_seconds, 1e-9)
-    (out / "done.json").write_text(json.dumps(
-        {"step": step, "final_eval_return_mean": eval_rows[-1]["eval_return_mean"],
-         "steps_per_second_this_session": round(sps, 1)}, indent=2) + "\n")
+    write_json(out / "done.json",
+               {"step": step, "final_eval_return_mean": eval_rows[-1]["eval_return_mean"],
+                "steps_per_second_this_session": round(sps, 1)})
     return {"out": out, "step": step, "finished": True, "eval": eval_rows, "sps": sps}
 
 
@@ -1021,12 +1011,8 @@ def _aggregate_fig6(trials: list[_Trial], csv_path: Path, png_prefix: str) -> No
                 rows.append({"env": t.env, "variant": t.variant, "seed": t.seed,
                              "steps": int(r["step"]), "eval_return": float(r["eval_return_mean"]),
                              "eval_return_std": float(r["eval_return_std"])})
-    csv_path.parent.mkdir(parents=True, exist_ok=True)
-    with open(csv_path, "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=["env", "variant", "seed", "steps", "eval_return",
-                                               "eval_return_std"], lineterminator="\n")
-        writer.writeheader()
-        writer.writerows(rows)
+    write_csv(csv_path, ["env", "variant", "seed", "steps", "eval_return", "eval_return_std"],
+              rows, lineterminator="\n")
     plot_fig6(csv_path, png_prefix)
 
 

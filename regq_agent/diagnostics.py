@@ -22,7 +22,6 @@ and the bot's ``|ref|`` on the same states). :func:`q_curves` evaluates ``Q(x, a
 
 from __future__ import annotations
 
-import csv
 import math
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -137,16 +136,6 @@ def q_curves(critic: Critic, actor: Actor, states: Mapping[str, Tensor]) -> list
                       "actor_action": float(pi[s, 0]), "action": float(a), "q": float(v)}
                      for a, v in zip(CURVE_ACTIONS, q, strict=True)]
     return rows
-
-
-def write_rows(path: Path, columns: Sequence[str], rows: Sequence[Mapping[str, Any]]) -> None:
-    """Write ``rows`` as CSV to ``path`` atomically (a temporary file, then a rename)."""
-    tmp = path.with_name(path.name + ".tmp")
-    with tmp.open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(columns), extrasaction="ignore")
-        writer.writeheader()
-        writer.writerows(rows)
-    tmp.replace(path)
 
 
 def plot_q_curves(path: Path, rows: Sequence[Mapping[str, Any]], title: str = "") -> None:

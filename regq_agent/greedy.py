@@ -24,12 +24,9 @@ from __future__ import annotations
 import copy
 import csv
 import itertools
-import json
 import math
-import os
-import shutil
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
 
@@ -57,6 +54,7 @@ from regq_agent.losses import (
     td_target,
 )
 from regq_agent.networks import Actor, Critic
+from regq_envs.atomic import atomic_write, write_csv, write_json
 from regq_envs.rollout import reference_policy, run_episode, run_lockstep
 
 #: config fields read only by the RL stage's options (free to differ under --init-from)
@@ -601,17 +599,10 @@ def write_results(out: Path, cfg: RacingConfig, bot: list[EpisodeResult],
                   tests: list[EpisodeResult], timings: dict[str, float],
                   stage_info: dict[str, Any] | None = None) -> dict[str, Any]:
     """Write metrics.csv, summary.json and fig3.png (each replaced atomically)."""
-    rows = [asdict(r) for r in bot + tests]
-    tmp = out / "metrics.csv.tmp"
-    with tmp.open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(asdict(EpisodeResult(0, 0, 0, 0, 0, 0, 0))))
-        writer.writeheader()
-        writer.writerows(rows)
-    tmp.replace(out / "metrics.csv")
+    write_csv(out / "metrics.csv", [f.name for f in fields(EpisodeResult)],
+              [asdict(r) for r in bot + tests])
     summary = summarise(cfg, bot, tests, timings, stage_info)
-    tmp = out / "summary.json.tmp"
-    tmp.write_text(json.dumps(summary, indent=2) + "\n")
-    tmp.replace(out / "summary.json")
+    write_json(out / "summary.json", summary)
     if tests:
         from regq_agent.plots import plot_epochs
 
@@ -643,7 +634,7 @@ def train(cfg: RacingConfig, out: Path, resume: bool = False,
     if ckpt_path.exists() and not resume:
         raise FileExistsError(f"{out} already holds a run; pass --resume to continue it, or "
                               f"choose another --out")
-    (out / "config.json").write_text(json.dumps(to_dict(cfg), indent=2) + "\n")
+    write_json(out / "config.json", to_dict(cfg))
 
     net = FeatureNet(1, input_size=cfg.feature_input_size,
                      feature_dim=cfg.feature_dim)
@@ -707,11 +698,9 @@ def train(cfg: RacingConfig, out: Path, resume: bool = False,
         summary = write_results(out, cfg, _rows(state["bot"]), _rows(state["tests"]),
                                 state["timings"], info)
         if state.get("diagnostics"):
-            diag.write_rows(out / "diagnostics.csv", diag.DIAGNOSTIC_COLUMNS,
-                            state["diagnostics"])
+            write_csv(out / "diagnostics.csv", diag.DIAGNOSTIC_COLUMNS, state["diagnostics"])
         if state.get("q_curves"):
-            diag.write_rows(out / "critic_q.csv", ("epoch", *state["q_curves"][0]),
-                            state["q_curves"])
+            write_csv(out / "critic_q.csv", ("epoch", *state["q_curves"][0]), state["q_curves"])
             diag.plot_q_curves(out / "critic_q.png", state["q_curves"],
                                title=f"Q(x, a) of four fixed states after each epoch's updates, "
                                      f"alpha {cfg.alpha:g}, seed {cfg.seed}")
@@ -739,9 +728,7 @@ def train(cfg: RacingConfig, out: Path, resume: bool = False,
         else:
             t0 = time.perf_counter()
             data = collect_dataset(cfg)
-            tmp = out / (DATASET + ".tmp.npz")
-            np.savez(tmp, **data)
-            tmp.replace(dataset_file)
+            atomic_write(dataset_file, lambda f: np.savez(f, **data))
             state["timings"]["dataset"] = time.perf_counter() - t0
             checkpoint("dataset")
 
@@ -769,8 +756,7 @@ def train(cfg: RacingConfig, out: Path, resume: bool = False,
         state["timings"]["pretrain"] = time.perf_counter() - t0
         checkpoint("pretrain")
         # kept beside the rolling checkpoint, so other alphas can start from this actor later
-        shutil.copyfile(ckpt_path, out / (PRETRAINED + ".tmp"))
-        os.replace(out / (PRETRAINED + ".tmp"), out / PRETRAINED)
+        atomic_write(out / PRETRAINED, lambda f: f.write(ckpt_path.read_bytes()))
         if cfg.stop_after_pretrain:
             return publish()
 
@@ -845,9 +831,7 @@ def train(cfg: RacingConfig, out: Path, resume: bool = False,
 
 
 def _save_dataset(dataset: LabelledDataset, path: Path) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save(asdict(dataset), tmp)
-    os.replace(tmp, path)
+    atomic_write(path, lambda f: torch.save(asdict(dataset), f))
 
 
 def _dataset_features(cfg: RacingConfig, net: FeatureNet, out: Path,

@@ -12,6 +12,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from regq_envs.atomic import atomic_write
+
 
 def _by_epoch(results: Sequence[Any]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     epochs = sorted({r.epoch for r in results})
@@ -58,10 +60,10 @@ def plot_epochs(
 def _save(fig: Any, path: Path) -> None:
     """Write ``fig`` to ``path`` atomically (a temporary file, then a rename) and close it."""
     fig.tight_layout()
-    tmp = Path(path).with_suffix(".tmp.png")
-    fig.savefig(tmp)
-    plt.close(fig)
-    tmp.replace(path)
+    try:
+        atomic_write(path, lambda f: fig.savefig(f, format="png"))
+    finally:
+        plt.close(fig)
 
 
 def plot_sample_efficiency(path: Path, rows: Sequence[Mapping[str, Any]], best: float | None,

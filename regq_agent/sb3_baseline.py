@@ -23,8 +23,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
-import os
 from pathlib import Path
 from typing import Any
 
@@ -32,8 +30,10 @@ import gymnasium as gym
 import numpy as np
 
 import regq_envs  # noqa: F401
+from regq_envs.atomic import atomic_write, write_csv, write_json
 from regq_envs.rollout import reference_policy, run_episode, run_episodes
 
+EVAL_COLUMNS = ("samples", "episode", "seed", "total_reward", "pct_of_bot")
 
 def evaluate_policy(model: Any, env: gym.Env, episodes: int, seed: int) -> list[float]:
     """Total reward of ``episodes`` deterministic episodes of an SB3 model (seeds ``seed + k``)."""
@@ -79,7 +79,7 @@ def main(argv: list[str] | None = None) -> int:
     if model_file.exists() and not args.resume:
         raise SystemExit(f"{out} already holds a run; pass --resume or another --out")
     out.mkdir(parents=True, exist_ok=True)
-    (out / "config.json").write_text(json.dumps(vars(args), default=str, indent=2) + "\n")
+    write_json(out / "config.json", vars(args))
 
     def make() -> gym.Env:
         return gym.make("RegQRacing-v0", track=args.track, max_episode_steps=args.episode_steps)
@@ -99,21 +99,20 @@ def main(argv: list[str] | None = None) -> int:
                     optimize_memory_usage=True,
                     replay_buffer_kwargs={"handle_timeout_termination": False},
                     device="cpu", verbose=0)
-        with csv_file.open("w", newline="") as f:
-            csv.writer(f).writerow(["samples", "episode", "seed", "total_reward", "pct_of_bot"])
+    rows = []
+    if csv_file.exists():  # a resumed run: keep the evaluations up to the saved model
+        with csv_file.open(newline="") as f:
+            rows = [r for r in csv.DictReader(f) if int(r["samples"]) <= model.num_timesteps]
     while model.num_timesteps < args.samples:
         chunk = min(args.eval_every, args.samples - model.num_timesteps)
         model.learn(total_timesteps=chunk, reset_num_timesteps=False)
         totals = evaluate_policy(model, eval_env, args.eval_episodes, seed=args.seed * 1000)
-        with csv_file.open("a", newline="") as f:
-            writer = csv.writer(f)
-            for k, total in enumerate(totals):
-                writer.writerow([model.num_timesteps, k, args.seed * 1000 + k, round(total, 2),
-                                 round(100 * total / bot_mean, 2)])
+        rows += [{"samples": model.num_timesteps, "episode": k, "seed": args.seed * 1000 + k,
+                  "total_reward": round(total, 2), "pct_of_bot": round(100 * total / bot_mean, 2)}
+                 for k, total in enumerate(totals)]
         for target, save in ((model_file, model.save), (buffer_file, model.save_replay_buffer)):
-            tmp = target.with_name(target.stem + ".tmp" + target.suffix)
-            save(tmp)
-            os.replace(tmp, target)
+            atomic_write(target, save)
+        write_csv(csv_file, EVAL_COLUMNS, rows)
         print(f"{model.num_timesteps} samples: mean test reward {np.mean(totals):.0f} "
               f"({100 * np.mean(totals) / bot_mean:.1f}% of the bot)", flush=True)
     return 0

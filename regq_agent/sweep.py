@@ -26,6 +26,7 @@ import numpy as np
 
 from regq_agent.config import PRESETS, RacingConfig, add_config_arguments, config_from_args
 from regq_agent.greedy import CHECKPOINT, EpisodeResult, read_metrics
+from regq_envs.atomic import write_csv, write_json
 
 DEFAULT_ALPHAS = (100.0, 0.25, 0.1, 0.05, 0.01, 0.0)
 SWEEP_COLUMNS = ("alpha", "max_R", "pct_max_R", "epoch_max_R", "max_mean_R", "pct_max_mean_R",
@@ -106,8 +107,8 @@ def sweep(base: RacingConfig, alphas: Sequence[float], seeds: Sequence[int], out
           table: Path | None = None) -> list[dict[str, Any]]:
     """Run every trial (skipping finished ones), then write the table and the plots."""
     out.mkdir(parents=True, exist_ok=True)
-    (out / "sweep.json").write_text(json.dumps(
-        {"alphas": list(alphas), "seeds": list(seeds), "base": base.to_dict()}, indent=2) + "\n")
+    write_json(out / "sweep.json",
+               {"alphas": list(alphas), "seeds": list(seeds), "base": base.to_dict()})
     # fewer pretraining jobs than workers: they share the idle cores' threads
     pending = [s for s in seeds if not _pretrained(out, s)]
     pre_threads = base.torch_threads * max(1, workers // max(1, len(pending))) if (
@@ -174,11 +175,7 @@ def aggregate(out: Path, table: Path | None = None) -> list[dict[str, Any]]:
             * base.l_testing_episodes,
         })
     table = table or out / "racing_alpha_sweep.csv"
-    table.parent.mkdir(parents=True, exist_ok=True)
-    with table.open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=SWEEP_COLUMNS)
-        writer.writeheader()
-        writer.writerows(rows)
+    write_csv(table, SWEEP_COLUMNS, rows)
     if curves:
         from regq_agent.plots import plot_epochs
 
@@ -259,11 +256,7 @@ def sample_efficiency(out: Path, sac_runs: Sequence[Path], table: Path,
                      "seeds": " ".join(map(str, sorted({s for s, _ in pts}))),
                      "episodes": len(values), "mean_pct_of_bot": round(float(np.mean(values)), 2),
                      "std_pct_of_bot": round(float(np.std(values)), 2)})
-    table.parent.mkdir(parents=True, exist_ok=True)
-    with table.open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=EFFICIENCY_COLUMNS)
-        writer.writeheader()
-        writer.writerows(rows)
+    write_csv(table, EFFICIENCY_COLUMNS, rows)
     from regq_agent.plots import plot_sample_efficiency
 
     plot_sample_efficiency(table.with_suffix(".png"), rows, best_alpha, base.preset, floors or {})

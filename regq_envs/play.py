@@ -20,6 +20,7 @@ import gymnasium as gym
 import numpy as np
 
 import regq_envs  # noqa: F401  (registers the ids)
+from regq_envs.atomic import write_json
 from regq_envs.rollout import RandomPolicy, reference_policy, run_episode
 
 
@@ -76,8 +77,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"total reward over {len(results)} episode(s): mean {summary['mean']:.1f}, "
           f"max {summary['max']:.1f}")
     if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(summary, indent=2) + "\n")
+        write_json(args.json, summary)
     return 0
 
 

@@ -57,6 +57,8 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from regq_envs.atomic import atomic_write, write_json
+
 __all__ = [
     "ANALYTIC_REFERENCES",
     "FORMAT",
@@ -248,13 +250,11 @@ class MLPReference:
         for i, (s, o) in enumerate(zip(self.ln_scales, self.ln_offsets, strict=True)):
             arrays[f"ln_scale_{i}"] = s
             arrays[f"ln_offset_{i}"] = o
-        tmp = npz.with_name(npz.name + ".tmp.npz")
-        np.savez(tmp, **arrays)
-        os.replace(tmp, npz)
+        atomic_write(npz, lambda f: np.savez(f, **arrays))
         meta = dict(self.metadata if metadata is None else metadata)
         meta.setdefault("format", FORMAT)
         meta.setdefault("format_version", FORMAT_VERSION)
-        npz.with_suffix(".json").write_text(json.dumps(meta, indent=2) + "\n")
+        write_json(npz.with_suffix(".json"), meta)
         return npz
 
     @classmethod

@@ -22,7 +22,6 @@ Rows go to ``results/racing_action_gain.csv`` (kind ``round`` or ``critic``).
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 from pathlib import Path
 
@@ -31,6 +30,7 @@ import torch
 from regq_agent.checkpoint import load_checkpoint
 from regq_agent.config import from_dict
 from regq_agent.networks import Actor, Critic
+from regq_envs.atomic import write_csv
 
 HERE = Path(__file__).resolve().parent
 
@@ -91,10 +91,7 @@ def main(argv: list[str] | None = None) -> int:
     for run in args.runs:
         rows += analyse(run)
         print(json.dumps([r for r in rows if r["run"] == f"{run.parent.name}/{run.name}"]))
-    with args.out.open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+    write_csv(args.out, list(rows[0]), rows)
     return 0
 
 

@@ -17,7 +17,6 @@ steering, the latter also in the env's default setting (``gym.make("RegQRacing-v
 
 from __future__ import annotations
 
-import csv
 from pathlib import Path
 
 import gymnasium as gym
@@ -25,6 +24,7 @@ import numpy as np
 
 from regq_agent.config import PRESETS
 from regq_agent.greedy import make_env, steering_noise
+from regq_envs.atomic import write_csv
 from regq_envs.rollout import run_episode
 
 HERE = Path(__file__).resolve().parent
@@ -76,10 +76,7 @@ def main() -> None:
                 rows.append({"kind": "noise", "gain": 1.0, "sigma": sigma, "corr_s": corr_s,
                              "seed": s, "pct_of_bot": 100 * episode(env, s, noise=noise) / bot})
     out = HERE / "racing_steering_sensitivity.csv"
-    with out.open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows({**r, "pct_of_bot": round(r["pct_of_bot"], 2)} for r in rows)
+    write_csv(out, list(rows[0]), [{**r, "pct_of_bot": round(r["pct_of_bot"], 2)} for r in rows])
     keys = sorted({(r["kind"], r["gain"], r["sigma"], r["corr_s"]) for r in rows})
     for key in keys:
         vals = [r["pct_of_bot"] for r in rows if (r["kind"], r["gain"], r["sigma"],

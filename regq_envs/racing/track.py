@@ -30,6 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from regq_envs.assets import resolve_asset
+from regq_envs.atomic import write_json
 
 TRACK_FORMAT = "regq-track/1"
 MIN_WIDTH_M = 4.0
@@ -228,7 +229,7 @@ class Track:
             "widths_m": np.round(self.width[::step], 3).tolist(),
             "wall_margin_m": self.wall_margin_m,
         }
-        Path(path).write_text(json.dumps(data, indent=1) + "\n")
+        write_json(path, data, indent=1)
 
     @classmethod
     def procedural(
