@@ -37,11 +37,11 @@ import argparse
 import dataclasses
 import json
 import math
-import types
-import typing
 from collections.abc import Collection, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
+
+from regq_agent.cli import Parser, add_dataclass_arguments, dataclass_from_args, option
 
 __all__ = [
     "PRESETS",
@@ -61,8 +61,7 @@ RHO_FORMS = ("paper", "l2", "loss7")
 WEIGHT_FORMS = ("q_ref", "clamped", "constant")
 
 
-def _f(default: Any, help: str) -> Any:
-    return field(default=default, metadata={"help": help})
+_f = option
 
 
 @dataclass(frozen=True)
@@ -377,23 +376,6 @@ def from_json(text: str, cls: type[RacingConfig] = RacingConfig) -> RacingConfig
 
 
 # ------------------------------------------------------------------------------ CLI
-def _str2bool(text: str) -> bool:
-    low = text.lower()
-    if low in ("1", "true", "yes", "on"):
-        return True
-    if low in ("0", "false", "no", "off"):
-        return False
-    raise argparse.ArgumentTypeError(f"expected a boolean (true/false), got {text!r}")
-
-
-def _none_or(kind: type) -> typing.Callable[[str], Any]:
-    def convert(text: str) -> Any:
-        return None if text.lower() in ("none", "") else kind(text)
-
-    convert.__name__ = kind.__name__
-    return convert
-
-
 def add_config_arguments(
     parser: argparse.ArgumentParser | argparse._ArgumentGroup,
     cls: type[RacingConfig] = RacingConfig,
@@ -401,30 +383,11 @@ def add_config_arguments(
 ) -> None:
     """Add one ``--field-name`` option per config field (except ``skip``) to ``parser``.
 
-    Options default to "not given" (``argparse.SUPPRESS``), so :func:`config_from_args` applies
-    only what the user typed on top of a preset. Help: the field's help text and the ``cpu``
-    preset's value. Booleans take ``true``/``false``, tuples one or more ints, optional paths
-    ``none``.
+    Options default to "not given", so :func:`config_from_args` applies only what the user
+    typed on top of a preset; ``--help`` shows each field's help and the ``cpu`` preset's value
+    (see :func:`regq_agent.cli.add_dataclass_arguments`).
     """
-    hints = typing.get_type_hints(cls)
-    for f in dataclasses.fields(cls):
-        if f.name in skip:
-            continue
-        option = "--" + f.name.replace("_", "-")
-        hint = hints[f.name]
-        help_text = f"{f.metadata.get('help', '')} [cpu: {getattr(PRESETS['cpu'], f.name)}]"
-        kwargs: dict[str, Any] = {"dest": f.name, "default": argparse.SUPPRESS, "help": help_text}
-        origin = typing.get_origin(hint)
-        if hint is bool:
-            kwargs.update(type=_str2bool, metavar="BOOL")
-        elif origin is tuple:
-            kwargs.update(type=typing.get_args(hint)[0], nargs="+", metavar="N")
-        elif origin in (typing.Union, types.UnionType):
-            inner = next(a for a in typing.get_args(hint) if a is not type(None))
-            kwargs.update(type=_none_or(inner), metavar=inner.__name__.upper())
-        else:
-            kwargs.update(type=hint, metavar=hint.__name__.upper())
-        parser.add_argument(option, **kwargs)
+    add_dataclass_arguments(parser, cls, shown=PRESETS["cpu"], skip=skip)
 
 
 def build_parser(
@@ -433,8 +396,8 @@ def build_parser(
 ) -> argparse.ArgumentParser:
     """``--preset`` plus :func:`add_config_arguments` on a new (or the given) parser."""
     if parser is None:
-        parser = argparse.ArgumentParser(
-            description="Regularised actor-critic on RegQRacing-v0",
+        parser = Parser(
+            prog="regq racing", description="Regularised actor-critic on RegQRacing-v0",
             formatter_class=argparse.ArgumentDefaultsHelpFormatter,
         )
     parser.add_argument(
@@ -451,16 +414,12 @@ def build_parser(
 def config_from_args(args: argparse.Namespace, base: RacingConfig | None = None) -> RacingConfig:
     """``base`` (default: the preset named by ``args.preset``) with the given field options.
 
-    The result's ``preset`` field names the preset it started from.
+    The result's ``preset`` field names the preset it started from. A refused value raises
+    :class:`regq_agent.cli.UsageError`.
     """
     if base is None:
         base = PRESETS[getattr(args, "preset", "cpu")]
-    names = {f.name for f in dataclasses.fields(base)} - {"preset"}
-    changes = {k: v for k, v in vars(args).items() if k in names}
-    for name in ("actor_hidden", "critic_hidden"):
-        if name in changes:
-            changes[name] = tuple(changes[name])
-    return dataclasses.replace(base, **changes)
+    return dataclass_from_args(args, base, skip=("preset",))
 
 
 def parse_config(argv: Sequence[str] | None = None) -> RacingConfig:

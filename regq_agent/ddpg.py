@@ -56,12 +56,9 @@ and ``eval.png``.
 from __future__ import annotations
 
 import argparse
-import ast
 import copy
 import csv
 import dataclasses
-import inspect
-import itertools
 import json
 import math
 import os
@@ -80,6 +77,7 @@ from torch import Tensor, nn
 
 from regq_agent.buffer import TransitionBuffer
 from regq_agent.checkpoint import load_checkpoint, save_checkpoint
+from regq_agent.cli import Parser, UsageError, add_dataclass_arguments, dataclass_from_args, option
 from regq_agent.fastgrad import FastDDPGUpdate
 from regq_agent.fastgrad import supports as fast_update_supports
 from regq_agent.losses import (
@@ -119,121 +117,102 @@ EVAL_FIELDS = ["step", "eval_return_mean", "eval_return_std", "alpha", "episodes
 class DDPGConfig:
     """Regularised DDPG settings; defaults are OpenAI Baselines' DDPG defaults (see module doc)."""
 
-    env: str = "HalfCheetah-v5"
-    """Gymnasium id (Box actions; Dict observations are flattened), e.g. HalfCheetah-v5"""
-    reference: str = ""
-    """reference actor (name or .npz path); '' = the shipped one for --env, 'none' = no labels"""
-    alpha: str = "0.1"
-    """regulariser weight: '0' (plain DDPG), a float, or 'decay' (alpha0 * rate**(t/period))"""
-    alpha0: float = 1.0
-    """initial alpha of the 'decay' schedule"""
-    alpha_decay_rate: float = 0.01
-    """'decay' schedule: alpha is multiplied by this every --alpha-decay-period env steps"""
-    alpha_decay_period: int = 20000
-    """'decay' schedule: env steps per multiplication by --alpha-decay-rate"""
-    alpha_staircase: bool = False
-    """'decay' schedule: integer exponent floor(t/period) (TensorFlow staircase=True)"""
-    steps: int = 100_000
-    """total environment steps"""
-    seed: int = 0
-    """seed of networks, noise, replay sampling and the training env"""
-    out: str = "runs/ddpg"
-    """run folder: config.json, eval.csv, checkpoint.pt, eval.png"""
-    resume: bool = False
-    """continue from OUT/checkpoint.pt if it exists"""
-    eval_every: int = 5000
-    """env steps between evaluations (also at step 0 and at the end); a checkpoint follows each"""
-    eval_episodes: int = 10
-    """deterministic (noise-free) episodes per evaluation"""
-    gamma: float = 0.99
-    """discount factor"""
-    tau: float = 0.01
-    """soft target update coefficient"""
-    batch_size: int = 64
-    """minibatch size"""
-    actor_lr: float = 1e-4
-    """actor Adam learning rate"""
-    critic_lr: float = 1e-3
-    """critic Adam learning rate"""
-    critic_l2_reg: float = 1e-2
-    """L2 weight decay on the critic's hidden-layer weights (Baselines critic_l2_reg)"""
-    hidden: tuple[int, ...] = (64, 64)
-    """hidden widths of actor and critic"""
-    layer_norm: bool = False
-    """LayerNorm after each hidden layer (Baselines' mlp default: off)"""
-    critic_action_layer: int = 0
-    """hidden layer whose input gets the action (0: concatenated with obs, as Baselines' mlp)"""
-    noise: str = "adaptive-param_0.2"
-    """exploration: adaptive-param_S, normal_S, ou_S (S = stddev) or none"""
-    param_noise_adaption_interval: int = 50
-    """updates between parameter-noise scale adaptations"""
-    rollout_steps: int = 100
-    """env steps per cycle (Baselines nb_rollout_steps)"""
-    train_steps: int = 50
-    """gradient steps per cycle (Baselines nb_train_steps)"""
-    fast_update: bool = True
-    """hand-written gradients (regq_agent.fastgrad) where the nets allow; false: autograd"""
-    buffer_size: int = 1_000_000
-    """replay capacity in transitions"""
-    normalize_observations: bool = True
-    """normalise observations by running mean/std and clip them"""
-    obs_clip: float = 5.0
-    """clip normalised observations to +-this"""
-    threads: int = 1
-    """torch intra-op threads (small nets run fastest on one)"""
-    progress: bool = True
-    """show a tqdm progress bar"""
-    tensorboard: bool = False
-    """also write TensorBoard scalars to OUT/tb"""
-    stop_after: int = 0
-    """testing aid: stop after this many env steps without saving, as if killed (0 = off)"""
-
-
-def _field_help(cls: type) -> dict[str, str]:
-    """The one-line docstring under each dataclass field (CleanRL/tyro style), for ``--help``."""
-    tree = ast.parse(inspect.getsource(cls))
-    body = tree.body[0].body  # type: ignore[attr-defined]
-    helps: dict[str, str] = {}
-    for node, nxt in itertools.pairwise(body):
-        if (isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name)
-                and isinstance(nxt, ast.Expr) and isinstance(nxt.value, ast.Constant)):
-            helps[node.target.id] = str(nxt.value.value).strip()
-    return helps
+    env: str = option(
+        "HalfCheetah-v5", "Gymnasium id (Box actions; Dict observations are flattened)"
+    )
+    reference: str = option(
+        "", "reference actor (name or .npz path); '' = the shipped one for --env, "
+        "'none' = no labels"
+    )
+    alpha: str = option(
+        "0.1", "regulariser weight: '0' (plain DDPG), a float, or 'decay' "
+        "(alpha0 * rate**(t/period))"
+    )
+    alpha0: float = option(1.0, "initial alpha of the 'decay' schedule")
+    alpha_decay_rate: float = option(
+        0.01, "'decay' schedule: alpha is multiplied by this every --alpha-decay-period env steps"
+    )
+    alpha_decay_period: int = option(
+        20000, "'decay' schedule: env steps per multiplication by --alpha-decay-rate"
+    )
+    alpha_staircase: bool = option(
+        False, "'decay' schedule: integer exponent floor(t/period) (TensorFlow staircase=True)"
+    )
+    steps: int = option(100_000, 'total environment steps')
+    seed: int = option(0, 'seed of networks, noise, replay sampling and the training env')
+    out: str = option("runs/ddpg", 'run folder: config.json, eval.csv, checkpoint.pt, eval.png')
+    resume: bool = option(False, 'continue from OUT/checkpoint.pt if it exists')
+    eval_every: int = option(
+        5000, "env steps between evaluations (also at step 0 and at the end); a checkpoint "
+        "follows each"
+    )
+    eval_episodes: int = option(10, 'deterministic (noise-free) episodes per evaluation')
+    gamma: float = option(0.99, 'discount factor')
+    tau: float = option(0.01, 'soft target update coefficient')
+    batch_size: int = option(64, 'minibatch size')
+    actor_lr: float = option(1e-4, 'actor Adam learning rate')
+    critic_lr: float = option(1e-3, 'critic Adam learning rate')
+    critic_l2_reg: float = option(
+        1e-2, "L2 weight decay on the critic's hidden-layer weights (Baselines critic_l2_reg)"
+    )
+    hidden: tuple[int, ...] = option((64, 64), 'hidden widths of actor and critic')
+    layer_norm: bool = option(
+        False, "LayerNorm after each hidden layer (Baselines' mlp default: off)"
+    )
+    critic_action_layer: int = option(
+        0, "hidden layer whose input gets the action (0: concatenated with obs, as Baselines' mlp)"
+    )
+    noise: str = option(
+        "adaptive-param_0.2", 'exploration: adaptive-param_S, normal_S, ou_S (S = stddev) or none'
+    )
+    param_noise_adaption_interval: int = option(
+        50, 'updates between parameter-noise scale adaptations'
+    )
+    rollout_steps: int = option(100, 'env steps per cycle (Baselines nb_rollout_steps)')
+    train_steps: int = option(50, 'gradient steps per cycle (Baselines nb_train_steps)')
+    fast_update: bool = option(
+        True, 'hand-written gradients (regq_agent.fastgrad) where the nets allow; false: autograd'
+    )
+    buffer_size: int = option(1_000_000, 'replay capacity in transitions')
+    normalize_observations: bool = option(
+        True, 'normalise observations by running mean/std and clip them'
+    )
+    obs_clip: float = option(5.0, 'clip normalised observations to +-this')
+    threads: int = option(1, 'torch intra-op threads (small nets run fastest on one)')
+    progress: bool = option(True, 'show a tqdm progress bar')
+    tensorboard: bool = option(False, 'also write TensorBoard scalars to OUT/tb')
+    stop_after: int = option(
+        0, 'testing aid: stop after this many env steps without saving, as if killed (0 = off)'
+    )
 
 
 def config_parser(prog: str = "python -m regq_agent.ddpg") -> argparse.ArgumentParser:
     """An argparse parser generated from :class:`DDPGConfig` (flags ``--field-name``)."""
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog=prog, description="Regularised DDPG (paper Sec. III-D). Subcommands: 'export "
         "RUN_DIR --out FILE' (trained actor -> reference .npz), 'fig6 ...' (the Fig. 6 sweep).",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    helps = _field_help(DDPGConfig)
-    for f in dataclasses.fields(DDPGConfig):
-        flag = "--" + f.name.replace("_", "-")
-        default = f.default
-        if isinstance(default, bool):
-            parser.add_argument(flag, action=argparse.BooleanOptionalAction, default=default,
-                                help=helps[f.name])
-        elif isinstance(default, tuple):
-            parser.add_argument(flag, type=int, nargs="+", default=default, help=helps[f.name])
-        else:
-            parser.add_argument(flag, type=type(default), default=default, help=helps[f.name])
+    add_dataclass_arguments(parser, DDPGConfig)
     return parser
 
 
 def parse_config(argv: Sequence[str] | None = None) -> DDPGConfig:
-    """Command line -> validated :class:`DDPGConfig`."""
-    ns = config_parser().parse_args(argv)
-    values = vars(ns)
-    values["hidden"] = tuple(values["hidden"])
-    cfg = DDPGConfig(**values)
-    validate_config(cfg)
+    """Command line -> validated :class:`DDPGConfig` (a bad value raises ``UsageError``)."""
+    cfg = dataclass_from_args(config_parser().parse_args(argv), DDPGConfig())
+    try:
+        validate_config(cfg)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from exc
     return cfg
 
 
 def validate_config(cfg: DDPGConfig) -> None:
     """Raise ``ValueError`` naming the first bad setting."""
     alpha_at(cfg, 0)  # parses --alpha
+    try:
+        gym.spec(cfg.env)
+    except gym.error.Error as exc:
+        raise ValueError(f"env {cfg.env!r}: {exc}") from exc
     positive = ["steps", "eval_every", "eval_episodes", "batch_size", "rollout_steps",
                 "buffer_size", "threads", "alpha_decay_period", "param_noise_adaption_interval"]
     for name in positive:
@@ -891,7 +870,7 @@ def export_reference(run_dir: str | os.PathLike[str], out_path: str | os.PathLik
 
 def export_main(argv: Sequence[str]) -> int:
     """``python -m regq_agent.ddpg export RUN_DIR --out FILE [--episodes 10]``."""
-    p = argparse.ArgumentParser(prog="python -m regq_agent.ddpg export",
+    p = Parser(prog="python -m regq_agent.ddpg export",
                                 description="Write a run's actor as a reference actor file.")
     p.add_argument("run_dir", help="run folder with checkpoint.pt")
     p.add_argument("--out", required=True, help="output file (.npz added), e.g. "
@@ -941,7 +920,7 @@ def fig6_main(argv: Sequence[str] | None = None) -> int:
     ``<png_prefix>_<env>.png`` per task: mean over seeds with a +-1 std band per variant and the
     reference actor's mean return as a black line (as the paper's Fig. 6).
     """
-    p = argparse.ArgumentParser(prog="python -m regq_agent.ddpg fig6",
+    p = Parser(prog="python -m regq_agent.ddpg fig6",
                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter,
                                 description=fig6_main.__doc__)
     p.add_argument("--envs", nargs="+", default=list(FIG6_ENVS), help="tasks")

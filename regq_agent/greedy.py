@@ -40,6 +40,7 @@ from tqdm import tqdm
 from regq_agent import diagnostics as diag
 from regq_agent.buffer import FeatureBatch, FeatureReplayBuffer
 from regq_agent.checkpoint import load_checkpoint, save_checkpoint
+from regq_agent.cli import UsageError
 from regq_agent.config import RacingConfig, from_dict, to_dict
 from regq_agent.features import FeatureNet
 from regq_agent.losses import (
@@ -882,5 +883,5 @@ def check_compatible(cfg: RacingConfig, other: RacingConfig, source: Path, same_
                  "dataset_in_replay", *RL_OPTIONS}
     diff = sorted(k for k in mine if k not in free and mine[k] != theirs.get(k))
     if diff:
-        raise ValueError(f"checkpoint {source} was made with another configuration "
+        raise UsageError(f"checkpoint {source} was made with another configuration "
                          f"(differs in {', '.join(diff)})")

@@ -18,8 +18,10 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 
+from regq_agent.cli import Parser, UsageError, run_command
 from regq_agent.config import build_parser, config_from_args
 
 COMMANDS = ("racing", "evaluate", "mujoco", "sweep", "sac")
@@ -35,7 +37,12 @@ def racing_parser(parser: argparse.ArgumentParser) -> None:
     build_parser(parser)
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run a regq command; a user error prints one ``regq: error:`` line and returns 2."""
+    return run_command(_main, argv)
+
+
+def _main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or argv[0] not in (*COMMANDS, "-h", "--help"):
         argv = ["racing", *argv]
@@ -52,12 +59,13 @@ def main(argv: list[str] | None = None) -> int:
 
         return sac_main(argv[1:])
 
-    parser = argparse.ArgumentParser(prog="python -m regq_agent.run",
+    parser = Parser(prog="python -m regq_agent.run",
                                      description=__doc__.splitlines()[0],
                                      formatter_class=argparse.RawDescriptionHelpFormatter,
                                      epilog=__doc__.split("\n\n", 1)[1])
     sub = parser.add_subparsers(dest="command", required=True)
-    racing_parser(sub.add_parser("racing", help="Algorithm 1 on RegQRacing-v0"))
+    racing_parser(sub.add_parser("racing", help="Algorithm 1 on RegQRacing-v0",
+                                 formatter_class=argparse.RawDescriptionHelpFormatter))
     ev = sub.add_parser("evaluate", help="drive a run's actor on a track, write a video")
     ev.add_argument("--run", type=Path, required=True, help="a run folder of `racing`")
     ev.add_argument("--track", default=None, help="default: the run's track")
@@ -73,6 +81,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.command == "evaluate":
         from regq_agent.evaluate import evaluate
 
+        if not args.run.is_dir():
+            raise UsageError(f"--run {args.run}: no such run folder")
+
         evaluate(args.run, args.track, args.episodes, args.steps, args.seed, args.video)
         return 0
 
@@ -80,6 +91,10 @@ def main(argv: list[str] | None = None) -> int:
 
     cfg = config_from_args(args)
     out = args.out or Path("runs") / f"{cfg.preset}-alpha{cfg.alpha:g}-seed{cfg.seed}"
+    if args.resume and not out.is_dir():
+        raise UsageError(f"--resume: no run folder {out}")
+    if args.init_from is not None and not args.init_from.is_dir():
+        raise UsageError(f"--init-from {args.init_from}: no such run folder")
     summary = train(cfg, out, resume=args.resume, init_from=args.init_from)
     if "pct_max_R" in summary:
         print(f"{out}: best episode {summary['max_R']:.0f} = {summary['pct_max_R']:.1f}% of the "

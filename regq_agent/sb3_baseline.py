@@ -21,7 +21,6 @@ agent makes 1,500 critic and 1,500 actor steps of batch 64 per 15,000 samples). 
 
 from __future__ import annotations
 
-import argparse
 import csv
 from pathlib import Path
 from typing import Any
@@ -30,6 +29,7 @@ import gymnasium as gym
 import numpy as np
 
 import regq_envs  # noqa: F401
+from regq_agent.cli import Parser
 from regq_envs.atomic import atomic_write, write_csv, write_json
 from regq_envs.rollout import reference_policy, run_episode, run_episodes
 
@@ -44,7 +44,7 @@ def evaluate_policy(model: Any, env: gym.Env, episodes: int, seed: int) -> list[
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m regq_agent.run sac",
+    parser = Parser(prog="python -m regq_agent.run sac",
                                      description=__doc__.splitlines()[0])
     parser.add_argument("--samples", type=int, default=165_000, help="env samples in all")
     parser.add_argument("--eval-every", type=int, default=15_000, help="samples per chunk")

@@ -13,7 +13,6 @@ The table and plots are rewritten from the trials' ``metrics.csv`` files by ``ag
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import os
@@ -24,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from regq_agent.cli import Parser
 from regq_agent.config import PRESETS, RacingConfig, add_config_arguments, config_from_args
 from regq_agent.greedy import CHECKPOINT, EpisodeResult, read_metrics
 from regq_envs.atomic import write_csv, write_json
@@ -264,7 +264,7 @@ def sample_efficiency(out: Path, sac_runs: Sequence[Path], table: Path,
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m regq_agent.run sweep",
+    parser = Parser(prog="python -m regq_agent.run sweep",
                                      description=__doc__.splitlines()[0])
     parser.add_argument("--alphas", type=float, nargs="+", default=list(DEFAULT_ALPHAS))
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])

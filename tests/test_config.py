@@ -115,8 +115,7 @@ def test_cli_overrides_on_top_of_preset():
             "--actor-hidden",
             "128",
             "64",
-            "--boundary-augmentation",
-            "false",
+            "--no-boundary-augmentation",
             "--backbone-weights",
             "w.pth",
         ]
@@ -147,6 +146,55 @@ def test_cli_bad_value_errors(capsys):
         parse_config(["--boundary-augmentation", "maybe"])
     with pytest.raises(ValueError, match="epochs"):
         parse_config(["--epochs", "0"])
+    for bad in ("nan", "inf", "-1"):
+        with pytest.raises(ValueError, match="alpha"):
+            parse_config(["--alpha", bad])
+
+
+def test_booleans_are_flag_and_no_flag():
+    assert parse_config(["--dataset-in-replay"]).dataset_in_replay is True
+    assert parse_config(["--no-boundary-augmentation"]).boundary_augmentation is False
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["--alpha", "nan"], "alpha must be finite"),
+        (["--alpha", "-1"], "alpha must be >= 0"),
+        (["--preset", "fast"], "invalid choice: 'fast'"),
+        (["--rho-form", "l3"], "rho_form must be one of"),
+        (["evaluate", "--run", "no/such/run"], "no such run folder"),
+        (["--resume", "--out", "no/such/run"], "no run folder"),
+        (["mujoco", "--env", "NoSuchEnv-v0", "--steps", "10"], "NoSuchEnv-v0"),
+        (["mujoco", "--steps", "0"], "steps must be >= 1"),
+        (["sweep", "--seeds", "x"], "invalid int value"),
+    ],
+)
+def test_command_line_errors_are_one_line_and_exit_2(argv, needle, capsys, tmp_path,
+                                                     monkeypatch):
+    from regq_agent.run import main
+
+    monkeypatch.chdir(tmp_path)
+    try:
+        code = main(argv)
+    except SystemExit as exc:  # argparse's own errors
+        code = exc.code
+    assert code == 2
+    err = capsys.readouterr().err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1, err
+    assert lines[0].startswith("regq: error: ") and needle in lines[0], err
+
+
+def test_corrupt_checkpoint_is_one_line_and_exit_2(capsys, tmp_path):
+    from regq_agent.run import main
+
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "checkpoint.pt").write_bytes(b"not a checkpoint")
+    assert main(["evaluate", "--run", str(run)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("regq: error: checkpoint") and "corrupt" in err and "\n" not in err
 
 
 def test_methods_used_by_the_training_code():
