@@ -9,18 +9,17 @@ Presets:
   Table III; a few thousand supervised states; tens of epochs). Values the paper does not give
   (batch size, fine-tuning schedule, pretraining steps, replay capacity) are marked
   "not in the paper" in the field help. Meant for a GPU.
-* ``cpu``: the default; Table I's networks, learning rates, gamma and 5 x 3000-step test
-  episodes, with 1500 critic + 1500 actor steps per epoch (1/8 of Table I), 10 epochs and
-  rewards x 0.1 in the TD target (see ``_CPU``). Its supervised stage differs from the paper's
-  because our feature network starts from scratch (no ImageNet weights can be fetched): 6000
-  bot frames instead of 3000, recorded while Ornstein-Uhlenbeck steering noise (std 1.8 deg,
-  1 s correlation) pushes the car off the racing line, so the dataset holds the off-line
-  states a learning actor visits (this lifted the pretrained actor from 81% to 87% of the bot
-  on seed 0). Sized from measurements on the 2-core machine:
-  GoogLeNet 96x96 inference ~340 img/s at batch 5 and fine-tuning ~180 img/s; one fused-Adam
-  step of the 2002/2005-wide nets at batch 64 ~35 ms with 2 threads (~65-100 ms with 1 thread
-  while another job shares the cores). Measured with 1 thread next to another job: ~80 s of
-  test episodes and ~250 s of updates per epoch; the stage wall-clocks of a run are in its
+* ``cpu_paper``: Table I's networks, learning rates, gamma and 5 x 3000-step test episodes and the
+  paper's RL stage (eq. (8) rho, alpha 0.25, boundary samples, actor lr 1e-4), with 1500 critic +
+  1500 actor steps per epoch (1/8 of Table I), 10 epochs and rewards x 0.1 in the TD target (see
+  ``_CPU_PAPER``). Its supervised stage differs from the paper's because our feature network
+  starts from scratch (no ImageNet weights can be fetched): 6000 bot frames instead of 3000,
+  recorded while Ornstein-Uhlenbeck steering noise (std 1.8 deg, 1 s correlation) pushes the car
+  off the racing line, so the dataset holds the off-line states a learning actor visits.
+* ``cpu``: the default: ``cpu_paper`` with the RL stage that adds to the pretrained actor: L2
+  rho (Sec. III-D), alpha 100, no boundary samples, half of each actor batch from the supervised
+  dataset, actor lr 1e-5 (see ``_CPU`` for why each; ``--preset cpu_paper`` is the faithful
+  one). Sized for the 2-core machine; the stage wall-clocks of a run are in its
   ``summary.json``.
 * ``smoke``: a first look / CI run, under 3 minutes: small images, short episodes, tiny widths.
 
@@ -316,7 +315,21 @@ _PAPER = RacingConfig(
 # an epoch (Adam moves each weight by ~lr per step), so rewards are scaled by 0.1 in the TD
 # target: Q ~ 34 is reachable, and the actor's objective (4) keeps its balance because both
 # Q(x, pi) and the weight Q(x, ref) scale alike.
-_CPU = RacingConfig(preset="cpu", reward_scale=0.1)
+_CPU_PAPER = RacingConfig(preset="cpu_paper", reward_scale=0.1)
+
+# The default: cpu_paper's scale with the RL stage that adds to the pretrained actor. Four
+# labelled deviations from the paper's RL stage (each one flag away; results/README.md has the
+# ablation): rho is the squared L2 distance of Sec. III-D instead of eq. (8), whose
+# 1 / (||ref||^2 + 1e-4) weighs near-straight states hundreds of times more than bends and
+# pulls the steering towards 0; alpha 100 (with the L2 rho the regulariser is ~1/(||ref||^2 +
+# eps) smaller than with eq. (8), so this is the paper's alpha ~0.1-1 range); no boundary
+# samples (on noise-free on-policy data they make Q(x, a) a tent peaked at a = 0 whose gradient
+# pulls every action straight); half of each actor batch from the supervised dataset (the
+# bot's labels on the visited states are added to the pretraining set, not swapped for it); and
+# actor lr 1e-5 instead of 1e-4 (Adam moves every weight by ~lr a step, which at 1e-4 undoes
+# what the SGD pretraining learned within an epoch).
+_CPU = _CPU_PAPER.replace(preset="cpu", alpha=100.0, rho_form="l2", boundary_weight=0.0,
+                          actor_dataset_share=0.5, actor_lr=1e-5)
 
 # Provisional: a first look in < 3 minutes; small frames, short episodes, tiny networks.
 _SMOKE = RacingConfig(
@@ -341,7 +354,8 @@ _SMOKE = RacingConfig(
 )
 
 #: Named presets; ``cpu`` is the default of ``python -m regq_agent.run``.
-PRESETS: dict[str, RacingConfig] = {"paper": _PAPER, "cpu": _CPU, "smoke": _SMOKE}
+PRESETS: dict[str, RacingConfig] = {"paper": _PAPER, "cpu": _CPU, "cpu_paper": _CPU_PAPER,
+                                    "smoke": _SMOKE}
 
 
 # ------------------------------------------------------------------------------ dict / JSON

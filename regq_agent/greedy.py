@@ -877,7 +877,7 @@ def check_compatible(cfg: RacingConfig, other: RacingConfig, source: Path, same_
     mine, theirs = to_dict(cfg), to_dict(other)
     free = {"epochs", "stop_after_pretrain", "torch_threads", "tensorboard"}
     if not same_run:  # --init-from: fields read only by the epochs (stage 5) may differ
-        free |= {"alpha", "rho_eps", "boundary_augmentation", "n_gd_update_critic",
+        free |= {"preset", "alpha", "rho_eps", "boundary_augmentation", "n_gd_update_critic",
                  "n_gd_update_actor", "actor_lr", "critic_lr", "gamma", "reward_scale",
                  "replay_capacity", "critic_hidden", "n_testing_episodes",
                  "dataset_in_replay", *RL_OPTIONS}
