@@ -3,7 +3,7 @@
 * :class:`FeatureReplayBuffer` (Algorithm 1): stores the frozen feature network's output for
   every *step* once, as one float16 row, and derives transitions from row order: the step
   after row ``i`` is row ``i + 1``, the one before is ``i - 1`` unless ``i`` starts an episode
-  (then the previous frame is the frame itself, SPEC). A transition ``(x_i, c_i, c_i^ref,
+  (then the previous frame is the frame itself; docs/design.md). A transition ``(x_i, c_i, c_i^ref,
   r_i, x_{i+1})`` therefore costs one row, not the four feature vectors the siamese critic
   reads (``x_i, x_{i-1}, x_{i+1}`` and again ``x_i`` as the next state's previous frame).
 * :class:`TransitionBuffer` (regularised DDPG): plain float32 arrays of

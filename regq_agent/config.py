@@ -309,7 +309,6 @@ _PAPER = RacingConfig(
     replay_capacity=500_000,  # 31 test rounds x 15000 steps = 465k rows; 500k x 2017 B = 1.0 GB
 )
 
-# Paper networks, scaled-down counts (measured: the default run takes 38 minutes on 2 cores).
 # Table I's networks, learning rates, gamma and test episodes, 1/8 of its updates per epoch.
 # With 1500 critic steps at lr 1e-5 the critic cannot grow to Q ~ r / (1 - gamma) ~ 340 within
 # an epoch (Adam moves each weight by ~lr per step), so rewards are scaled by 0.1 in the TD
@@ -331,7 +330,7 @@ _CPU_PAPER = RacingConfig(preset="cpu_paper", reward_scale=0.1)
 _CPU = _CPU_PAPER.replace(preset="cpu", alpha=100.0, rho_form="l2", boundary_weight=0.0,
                           actor_dataset_share=0.5, actor_lr=1e-5)
 
-# Provisional: a first look in < 3 minutes; small frames, short episodes, tiny networks.
+# A first look in a few minutes: small frames, short episodes, tiny networks.
 _SMOKE = RacingConfig(
     preset="smoke",
     image_size=48,

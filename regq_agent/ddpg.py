@@ -912,8 +912,7 @@ def fig6_main(argv: Sequence[str] | None = None) -> int:
     """``python -m regq_agent.ddpg fig6``: run (resumably) and aggregate the Fig. 6 comparison.
 
     Defaults: 4 tasks x {0, 0.1, decay} x 5 seeds x 200k env steps, evaluated every 10k steps
-    on 5 episodes, 2 trials at a time: 12M env steps, about 1.5-2 h on the 2-core machine at the
-    ~2 000 env steps/s measured for two parallel trials.
+    on 5 episodes, 2 trials at a time (12M env steps; results/README.md has the wall-clocks).
 
     Finished trials (``done.json`` present) are skipped; unfinished ones resume from their
     checkpoint. Writes ``<csv>`` (env, variant, seed, steps, eval_return, eval_return_std) and

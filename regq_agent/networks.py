@@ -112,7 +112,7 @@ class Critic(nn.Module):
     """Siamese critic ``Q(x, c)``: ``[f(x_t), f(x_{t-1}), c_t, c_{t-1}] -> FC1 -> FC2 -> 1``.
 
     ReLU after FC1 and FC2, no output non-linearity (Fig. 2). For the first frame of an episode
-    the caller passes the current frame and action as the previous ones (SPEC).
+    the caller passes the current frame and action as the previous ones (docs/design.md).
 
     Args:
         feature_dim: ``F`` (1001).

@@ -25,7 +25,7 @@ def _check_batch(b):
     assert torch.equal(b.reward, t)
     # next frame: same episode, step t+1
     assert torch.equal(b.next_feat[:, 0], ep) and torch.equal(b.next_feat[:, 1], t + 1)
-    # previous frame: step t-1, or the frame itself at an episode start (SPEC)
+    # previous frame: step t-1, or the frame itself at an episode start
     assert torch.equal(b.prev_feat[:, 0], ep)
     assert torch.equal(b.prev_feat[:, 1], torch.clamp(t - 1, min=0))
     assert torch.equal(b.prev_action[:, 0], 10 * ep + torch.clamp(t - 1, min=0))
