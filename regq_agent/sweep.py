@@ -23,21 +23,52 @@ from typing import Any
 
 import numpy as np
 
-from regq_agent.cli import Parser
+from regq_agent.cli import Parser, UsageError
 from regq_agent.config import PRESETS, RacingConfig, add_config_arguments, config_from_args
 from regq_agent.greedy import CHECKPOINT, EpisodeResult, read_metrics
 from regq_envs.atomic import write_csv, write_json
 
 DEFAULT_ALPHAS = (100.0, 0.25, 0.1, 0.05, 0.01, 0.0)
 SWEEP_COLUMNS = ("alpha", "max_R", "pct_max_R", "epoch_max_R", "max_mean_R", "pct_max_mean_R",
-                 "epoch_max_mean_R", "max_mean_R_rl", "pct_max_mean_R_rl", "epoch_max_mean_R_rl",
+                 "epoch_max_mean_R", "max_mean_R_rl", "pct_max_mean_R_rl", "pct_pretrained_mean",
+                 "epoch_max_mean_R_rl",
                  "preset", "seeds", "epochs", "samples_per_trial")
 EFFICIENCY_COLUMNS = ("method", "alpha", "samples", "seeds", "episodes", "mean_pct_of_bot",
                       "std_pct_of_bot")
 
 
-def trial_dir(out: Path, alpha: float, seed: int) -> Path:
-    return out / f"seed{seed}" / f"alpha{alpha:g}"
+#: The ablation of the default (cpu) RL stage: variant -> (what it tests, config changes).
+#: Each undoes one deviation from the paper, or adds one option that is off by default;
+#: ``faithful`` is the paper's RL stage at the same scale (preset ``cpu_paper``).
+ABLATIONS: dict[str, tuple[str, dict[str, Any]]] = {
+    "default": ("the cpu preset", {}),
+    "faithful": ("the paper's RL stage (preset cpu_paper)", {
+        "rho_form": "paper", "alpha": 0.25, "boundary_weight": 1.0,
+        "actor_dataset_share": 0.0, "actor_lr": 1e-4}),
+    "rho_paper": ("rho of eq. (8) instead of L2 (alpha 0.25, the paper's)", {
+        "rho_form": "paper", "alpha": 0.25}),
+    "boundary_on": ("with the boundary samples Q(x, +-1) = 0", {"boundary_weight": 1.0}),
+    "no_dataset": ("actor batches from the replay only", {"actor_dataset_share": 0.0}),
+    "actor_lr_1e-4": ("actor lr 1e-4 (Table I)", {"actor_lr": 1e-4}),
+    "alpha_1": ("alpha 1: the Q term about as strong as the regulariser", {"alpha": 1.0}),
+    "no_q_term": ("imitation only: w = 1, alpha 1000 (the critic's gradient ~0.1%)", {
+        "weight_form": "constant", "alpha": 1000.0}),
+    "explore": ("+2 exploration episodes per epoch (steering noise std 0.04)", {
+        "explore_episodes": 2}),
+    "actor_ema": ("acting actor = EMA of the learner (0.01 per step)", {
+        "rl_soft_update": 0.01}),
+}
+
+
+def variant_name(alpha: float) -> str:
+    """The trial folder name of an alpha of the sweep."""
+    return f"alpha{alpha:g}"
+
+
+def trial_dir(out: Path, alpha: float | str, seed: int) -> Path:
+    """``<out>/seed<S>/<name>``; a float names the alpha sweep's trial ``alpha<A>``."""
+    name = alpha if isinstance(alpha, str) else variant_name(alpha)
+    return out / f"seed{seed}" / name
 
 
 def pretrained_dir(out: Path, seed: int) -> Path:
@@ -48,7 +79,8 @@ def _finished(run: Path, cfg: RacingConfig) -> bool:
     summary = run / "summary.json"
     if not summary.exists():
         return False
-    return json.loads(summary.read_text()).get("epochs_tested") == cfg.epochs + 1
+    # a longer run (e.g. the 10-epoch default run in a 4-epoch sweep) holds the shorter one
+    return json.loads(summary.read_text()).get("epochs_tested", 0) >= cfg.epochs + 1
 
 
 def _pretrained(out: Path, seed: int) -> bool:
@@ -74,18 +106,19 @@ def run_pretrained(cfg: RacingConfig, out: Path) -> str:
     return str(run)
 
 
-def run_trial(cfg: RacingConfig, out: Path) -> str:
-    """One (alpha, seed) trial from its seed's pretrained actor; resumes if interrupted."""
+def run_trial(cfg: RacingConfig, out: Path, name: str | None = None) -> str:
+    """One trial (an alpha or a named variant) of one seed from its seed's pretrained actor;
+    resumes if interrupted, continues if it has fewer epochs than ``cfg.epochs``."""
     from regq_agent.greedy import train
 
-    run = trial_dir(out, cfg.alpha, cfg.seed)
+    run = trial_dir(out, name or cfg.alpha, cfg.seed)
     if not _finished(run, cfg):
         resume = (run / CHECKPOINT).exists()
         train(cfg, run, resume=resume, init_from=None if resume else pretrained_dir(out, cfg.seed))
     return str(run)
 
 
-def _map(fn: Callable[..., str], jobs: Sequence[tuple[RacingConfig, Path]], workers: int,
+def _map(fn: Callable[..., str], jobs: Sequence[tuple[Any, ...]], workers: int,
          ray_address: str | None) -> list[str]:
     if ray_address is not None:
         try:
@@ -95,11 +128,21 @@ def _map(fn: Callable[..., str], jobs: Sequence[tuple[RacingConfig, Path]], work
         if not ray.is_initialized():
             ray.init(address=None if ray_address == "local" else ray_address)
         remote = ray.remote(num_cpus=jobs[0][0].torch_threads)(fn) if jobs else None
-        return ray.get([remote.remote(c, o) for c, o in jobs]) if remote else []
+        return ray.get([remote.remote(*job) for job in jobs]) if remote else []
     if workers <= 1:
-        return [fn(c, o) for c, o in jobs]
+        return [fn(*job) for job in jobs]
     with ProcessPoolExecutor(max_workers=workers) as pool:
         return list(pool.map(fn, *zip(*jobs, strict=True)))
+
+
+def run_pretraining(base: RacingConfig, seeds: Sequence[int], out: Path, workers: int,
+                    ray_address: str | None) -> None:
+    """The alpha-free stages of every seed that lacks them."""
+    pending = [s for s in seeds if not _pretrained(out, s)]
+    pre_threads = base.torch_threads * max(1, workers // max(1, len(pending))) if (
+        ray_address is None) else base.torch_threads
+    _map(run_pretrained, [(base.replace(seed=s, torch_threads=pre_threads), out)
+                          for s in pending], min(workers, max(1, len(pending))), ray_address)
 
 
 def sweep(base: RacingConfig, alphas: Sequence[float], seeds: Sequence[int], out: Path,
@@ -109,12 +152,7 @@ def sweep(base: RacingConfig, alphas: Sequence[float], seeds: Sequence[int], out
     out.mkdir(parents=True, exist_ok=True)
     write_json(out / "sweep.json",
                {"alphas": list(alphas), "seeds": list(seeds), "base": base.to_dict()})
-    # fewer pretraining jobs than workers: they share the idle cores' threads
-    pending = [s for s in seeds if not _pretrained(out, s)]
-    pre_threads = base.torch_threads * max(1, workers // max(1, len(pending))) if (
-        ray_address is None) else base.torch_threads
-    _map(run_pretrained, [(base.replace(seed=s, torch_threads=pre_threads), out)
-                          for s in pending], min(workers, max(1, len(pending))), ray_address)
+    run_pretraining(base, seeds, out, workers, ray_address)
     jobs = [(base.replace(alpha=float(a), seed=s), out) for s in seeds for a in alphas]
     _map(run_trial, jobs, workers, ray_address)
     return aggregate(out, table)
@@ -142,7 +180,7 @@ def aggregate(out: Path, table: Path | None = None) -> list[dict[str, Any]]:
                 bot, t = read_metrics(run)
                 bot_by_seed.setdefault(seed, bot)
                 used.append(seed)
-                tests += t
+                tests += [r for r in t if r.epoch <= base.epochs]
         if tests:
             trials[alpha] = (used, tests)
     bots = [b for seed in sorted(bot_by_seed) for b in bot_by_seed[seed]]
@@ -168,6 +206,7 @@ def aggregate(out: Path, table: Path | None = None) -> list[dict[str, Any]]:
             "max_mean_R_rl": round(means[best_rl], 1) if best_rl is not None else "",
             "pct_max_mean_R_rl": round(100 * means[best_rl] / bot_mean, 2)
             if best_rl is not None else "",
+            "pct_pretrained_mean": round(100 * means[0] / bot_mean, 2) if 0 in means else "",
             "epoch_max_mean_R_rl": best_rl if best_rl is not None else "",
             "preset": base.preset,
             "seeds": " ".join(str(s) for s in used), "epochs": max(epochs),
@@ -188,6 +227,71 @@ def aggregate(out: Path, table: Path | None = None) -> list[dict[str, Any]]:
         pair[f"alpha={largest['alpha']:g} (largest)"] = curves[f"alpha={largest['alpha']:g}"]
         plot_epochs(table.with_name("racing_alpha_sweep_best_vs_largest.png"), pair, bots,
                     title=title, band=True)
+    return rows
+
+
+ABLATION_COLUMNS = ("variant", "what", "seeds", "epochs", "pct_pretrained_mean",
+                    "pct_best_mean_rl", "gain_best_rl", "gain_best_rl_std", "pct_last_mean",
+                    "gain_last", "gain_last_std")
+
+
+def ablate(base: RacingConfig, variants: Sequence[str], seeds: Sequence[int], out: Path,
+           workers: int = 1, ray_address: str | None = None,
+           table: Path | None = None) -> list[dict[str, Any]]:
+    """Run the :data:`ABLATIONS` variants named in ``variants`` on ``base`` for every seed
+    (resumable, sharing each seed's pretraining with the sweep in ``out``), then write the table
+    of :func:`aggregate_ablation`."""
+    unknown = sorted(set(variants) - set(ABLATIONS))
+    if unknown:
+        raise UsageError(f"unknown ablation variants {unknown}; known: {sorted(ABLATIONS)}")
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(out / "ablation.json",
+               {"variants": list(variants), "seeds": list(seeds), "base": base.to_dict()})
+    run_pretraining(base, seeds, out, workers, ray_address)
+    jobs = [(base.replace(seed=s, **ABLATIONS[v][1]), out, f"ablation_{v}") for s in seeds
+            for v in variants]
+    _map(run_trial, jobs, workers, ray_address)
+    return aggregate_ablation(out, table)
+
+
+def aggregate_ablation(out: Path, table: Path | None = None) -> list[dict[str, Any]]:
+    """One row per variant: the RL stage's gain over the pretrained actor, in points of the
+    bot's mean, per seed then mean and std over seeds (each seed against its own epoch 0 on the
+    same episode seeds): at the best epoch after epoch 0 and at the last epoch."""
+    spec = json.loads((out / "ablation.json").read_text())
+    base = RacingConfig.from_dict(spec["base"])
+    rows = []
+    for v in spec["variants"]:
+        pre, best, last, used = [], [], [], []
+        for seed in spec["seeds"]:
+            run = trial_dir(out, f"ablation_{v}", seed)
+            if not (run / "metrics.csv").exists():
+                continue
+            bot, tests = read_metrics(run)
+            bot_mean = float(np.mean([b.total_reward for b in bot]))
+            means = {e: 100 * float(np.mean([r.total_reward for r in tests if r.epoch == e]))
+                     / bot_mean for e in sorted({r.epoch for r in tests if r.epoch <= base.epochs})}
+            if len(means) < 2:
+                continue
+            used.append(seed)
+            pre.append(means[0])
+            best.append(max(m for e, m in means.items() if e >= 1))
+            last.append(means[max(means)])
+        if not used:
+            continue
+        gain_best, gain_last = np.subtract(best, pre), np.subtract(last, pre)
+        rows.append({
+            "variant": v, "what": ABLATIONS.get(v, ("?",))[0],
+            "seeds": " ".join(map(str, used)), "epochs": base.epochs,
+            "pct_pretrained_mean": round(float(np.mean(pre)), 2),
+            "pct_best_mean_rl": round(float(np.mean(best)), 2),
+            "gain_best_rl": round(float(gain_best.mean()), 2),
+            "gain_best_rl_std": round(float(gain_best.std()), 2),
+            "pct_last_mean": round(float(np.mean(last)), 2),
+            "gain_last": round(float(gain_last.mean()), 2),
+            "gain_last_std": round(float(gain_last.std()), 2),
+        })
+    write_csv(table or out / "racing_ablation.csv", ABLATION_COLUMNS, rows)
     return rows
 
 
@@ -279,10 +383,21 @@ def main(argv: list[str] | None = None) -> int:
                         help="where the CSV goes (default <out>/racing_alpha_sweep.csv)")
     parser.add_argument("--aggregate-only", action="store_true",
                         help="only rebuild the table and plots from finished trials")
+    parser.add_argument("--ablation", nargs="*", default=None, metavar="VARIANT",
+                        help="run the ablation of the default RL stage instead of the alphas: "
+                             f"these variants (none given: all of {', '.join(ABLATIONS)})")
     add_config_arguments(parser, RacingConfig, skip=("preset", "alpha", "seed"))
     args = parser.parse_args(argv)
-    if args.aggregate_only:
+    if args.ablation is not None and args.aggregate_only:
+        rows = aggregate_ablation(args.out, args.table)
+    elif args.aggregate_only:
         rows = aggregate(args.out, args.table)
+    elif args.ablation is not None:
+        base = config_from_args(args)
+        if "torch_threads" not in vars(args):
+            base = base.replace(torch_threads=max(1, (os.cpu_count() or 1) // max(args.jobs, 1)))
+        rows = ablate(base, args.ablation or list(ABLATIONS), args.seeds, args.out, args.jobs,
+                      args.ray, args.table)
     else:
         base = config_from_args(args)
         if "torch_threads" not in vars(args):  # one trial per core by default

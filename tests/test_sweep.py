@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 
 import pytest
 
@@ -97,3 +98,31 @@ def test_sample_efficiency_counts_samples_and_pools_methods(tmp_path):
     sac_rows = [r for r in rows if r["method"].startswith("SB3")]
     assert [(r["samples"], r["episodes"], r["mean_pct_of_bot"], r["seeds"])
             for r in sac_rows] == [(20, 2, 20.0, "3"), (40, 1, 2.0, "3")]
+
+
+def test_ablation_reports_each_seeds_gain_over_its_own_pretrained_actor(tmp_path):
+    from regq_agent.sweep import ABLATION_COLUMNS, ablate
+
+    rows = ablate(TINY.replace(epochs=1), ["default", "boundary_on"], [0], tmp_path)
+    assert [r["variant"] for r in rows] == ["default", "boundary_on"]
+    with (tmp_path / "racing_ablation.csv").open() as f:
+        assert tuple(next(csv.reader(f))) == ABLATION_COLUMNS
+    run = tmp_path / "seed0" / "ablation_boundary_on"
+    assert json.loads((run / "config.json").read_text())["boundary_weight"] == 1.0
+    with (run / "metrics.csv").open() as f:
+        tests = [r for r in csv.DictReader(f) if r["epoch"] != "-1"]
+    with (run.parent / "pretrained" / "metrics.csv").open() as f:
+        bot = [float(r["total_reward"]) for r in csv.DictReader(f)]
+    mean = {e: sum(float(r["total_reward"]) for r in tests if r["epoch"] == e)
+            / sum(1 for r in tests if r["epoch"] == e) for e in ("0", "1")}
+    bot_mean = sum(bot) / len(bot)
+    row = rows[1]
+    assert row["gain_best_rl"] == pytest.approx(100 * (mean["1"] - mean["0"]) / bot_mean, abs=0.01)
+    assert row["gain_best_rl_std"] == 0.0  # one seed
+    with pytest.raises(ValueError, match="unknown ablation variants"):
+        ablate(TINY, ["nope"], [0], tmp_path)
+
+
+def test_sweep_table_has_the_pretrained_column(tmp_path):
+    rows = sweep(TINY.replace(epochs=1), [0.25], [0], tmp_path)
+    assert rows[0]["pct_pretrained_mean"] != "" and rows[0]["pct_pretrained_mean"] > 0

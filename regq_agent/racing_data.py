@@ -1,0 +1,274 @@
+"""The racing task's data for Algorithm 1: the env of a run, the bot's episodes and dataset,
+the lockstep test episodes, and the supervised dataset as the RL stage reads it."""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+from numpy.typing import NDArray
+from torch import Tensor
+from tqdm import tqdm
+
+from regq_agent import diagnostics as diag
+from regq_agent.buffer import FeatureReplayBuffer
+from regq_agent.config import RacingConfig
+from regq_agent.features import FeatureNet
+from regq_agent.networks import Actor
+from regq_agent.racing_results import EpisodeResult
+from regq_envs.atomic import atomic_write
+from regq_envs.rollout import reference_policy, run_episode, run_lockstep
+
+
+def make_env(cfg: RacingConfig, steps: int | None = None, track: str | None = None,
+             **env_kwargs: Any) -> gym.Env:
+    """The racing env of a run: steering-only control, as in the paper.
+
+    As in the paper the agent's action +-1 spans ``steer_range`` of the lock (the whole lock by
+    default) and the bot is clipped to ``bot_steer_limit`` (a quarter): the boundary samples
+    ``Q(x, +-1) = 0`` of the critic then lie outside the bot's range, never on its saturated
+    steering.
+    """
+    return gym.make("RegQRacing-v0", track=track or cfg.track, obs_size=cfg.image_size,
+                    steer_range=cfg.steer_range, bot_steer_limit=cfg.bot_steer_limit,
+                    max_episode_steps=steps or cfg.l_testing_episodes, **env_kwargs)
+
+
+def episode_seed(cfg: RacingConfig, epoch: int, episode: int) -> int:
+    """Seed of test episode ``episode`` of ``epoch`` (epoch -1 is the bot's baseline)."""
+    return cfg.seed * 100_000 + (epoch + 1) * 100 + episode
+
+
+def run_bot_episodes(cfg: RacingConfig) -> list[EpisodeResult]:
+    """Table II: the bot drives the run's test-episode protocol."""
+    env = make_env(cfg)
+    results = []
+    for k in tqdm(range(cfg.n_bot_episodes), desc="bot baseline", unit="episode"):
+        seed = episode_seed(cfg, -1, k)
+        ep = run_episode(env, reference_policy, seed)
+        results.append(EpisodeResult(-1, k, seed, ep.total_reward, ep.steps, ep.recoveries,
+                                     ep.laps))
+    return results
+
+
+def steering_noise(rng: np.random.Generator, n: int, d: int, sigma: float, corr_s: float,
+                   dt_s: float = 0.05) -> NDArray[np.float64]:
+    """``(n, d)`` Ornstein-Uhlenbeck noise at ``dt_s`` steps: stationary std ``sigma``, lag-k
+    autocorrelation ``exp(-k dt / corr_s)``; ``corr_s = 0`` gives white Gaussian noise."""
+    decay = math.exp(-dt_s / corr_s) if corr_s > 0 else 0.0
+    shocks = rng.normal(0.0, sigma, size=(n, d))
+    out = np.empty((n, d))
+    x = shocks[0]
+    scale = math.sqrt(1.0 - decay * decay)
+    for t in range(n):  # x <- decay x + sqrt(1 - decay^2) shock keeps the std at sigma
+        out[t] = x = x if t == 0 else decay * x + scale * shocks[t]
+    return out
+
+
+def collect_dataset(cfg: RacingConfig) -> dict[str, NDArray[Any]]:
+    """Drive with the bot (plus steering noise) and record frames and reference actions.
+
+    The executed steering is the bot's plus noise, an Ornstein-Uhlenbeck process of stationary
+    std ``dataset_steer_noise`` and correlation time ``dataset_noise_corr_s`` (0: white noise),
+    so the car drifts off the racing line for a while and the dataset shows the bot's
+    corrections from there, the states a learning actor visits (the idea of DART, Laskey et
+    al. 2017); the label is always the bot's action in the recorded state.
+
+    Returns:
+        ``frames`` (N, H, W, 3) uint8, ``labels`` (N, d) float32 (the bot's action in each
+        frame), ``actions`` (N, d) float32 (the executed action: label + noise, clipped),
+        ``rewards`` (N,) float32 (the reward of that step), ``is_first`` (N,) bool.
+    """
+    env = make_env(cfg, steps=cfg.dataset_episode_steps)
+    rng = np.random.default_rng(cfg.seed + 7)
+    n = cfg.dataset_size
+    frames = np.empty((n, *env.observation_space.shape), dtype=np.uint8)
+    labels = np.empty((n, *env.action_space.shape), dtype=np.float32)
+    actions = np.empty_like(labels)
+    rewards = np.empty(n, dtype=np.float32)
+    is_first = np.zeros(n, dtype=bool)
+    noise = steering_noise(rng, n, labels.shape[1], cfg.dataset_steer_noise,
+                           cfg.dataset_noise_corr_s)
+    t = 0
+
+    def noisy_bot(obs: NDArray[np.uint8], info: dict[str, Any]) -> NDArray[np.float32]:
+        frames[t], labels[t] = obs, info["reference_action"]
+        actions[t] = np.clip(labels[t] + noise[t], -1.0, 1.0)
+        return actions[t]
+
+    def record(_obs: Any, _action: Any, reward: float, _info: dict[str, Any]) -> None:
+        nonlocal t
+        rewards[t] = reward
+        t += 1
+        bar.update(1)
+
+    bar = tqdm(total=n, desc="dataset", unit="step")
+    seed = cfg.seed + 10_000
+    while t < n:  # episodes of dataset_episode_steps; the next one's seed follows the step index
+        is_first[t] = True
+        run_episode(env, noisy_bot, seed, max_steps=n - t, on_step=record)
+        seed = cfg.seed + 10_000 + t
+    bar.close()
+    return {"frames": frames, "labels": labels, "actions": actions, "rewards": rewards,
+            "is_first": is_first}
+
+
+def add_dataset_to_replay(buffer: FeatureReplayBuffer, feats: Tensor,
+                          data: dict[str, NDArray[Any]]) -> int:
+    """Store the dataset's episodes as replay transitions (``dataset_in_replay``).
+
+    Each recorded episode of ``T`` frames gives ``T - 1`` transitions (the frame after its last
+    action was never recorded). Returns the number of transitions added.
+
+    Args:
+        buffer: the run's replay buffer.
+        feats: frozen features of ``data["frames"]``, ``(N, F)``.
+        data: :func:`collect_dataset`'s output.
+    """
+    if "rewards" not in data or "actions" not in data:
+        raise ValueError("dataset_in_replay needs the dataset's executed actions and rewards; "
+                         f"this one has only {sorted(data)}")
+    starts = [*np.flatnonzero(data["is_first"]).tolist(), len(data["is_first"])]
+    added = 0
+    for s, e in itertools.pairwise(starts):
+        if e - s < 2:
+            continue
+        buffer.add_episode(feats[s:e], data["actions"][s:e - 1], data["labels"][s:e - 1],
+                           data["rewards"][s:e - 1])
+        added += e - s - 1
+    return added
+
+
+def previous_index(is_first: NDArray[np.bool_]) -> NDArray[np.int64]:
+    """Index of each step's previous frame: itself at an episode start, else the step before."""
+    idx = np.arange(len(is_first))
+    return np.where(is_first, idx, idx - 1)
+
+
+
+@dataclass
+class TestRound:
+    """What one round of test (and exploration) episodes gave."""
+
+    results: list[EpisodeResult]  #: the test episodes (the metrics)
+    explore_steps: int  #: environment steps of the exploration episodes
+    mean_abs_action: float  #: mean |action| the test episodes drove
+    mean_abs_ref: float  #: the bot's mean |reference action| on the same states
+
+
+class LockstepActor:
+    """The siamese actor as a batch policy over N lockstep envs, recording what it sees.
+
+    After the episodes: ``feats`` ``(steps + 1, N, F)`` float16 (every frame's features),
+    ``actions`` and ``ref_actions`` ``(steps, N, d)``, ``rewards`` ``(steps, N)``. ``noise``
+    ``(steps, N, d)`` is added to the actor's action (clipped to [-1, 1]) where non-zero.
+    """
+
+    def __init__(self, net: FeatureNet, actor: Actor, steps: int, noise: NDArray[np.float32]
+                 ) -> None:
+        self.net, self.actor, self.noise = net, actor, noise
+        n, d = noise.shape[1], noise.shape[2]
+        self.noisy = bool(np.any(noise))
+        self.actions = np.empty((steps, n, d), dtype=np.float32)
+        self.ref_actions = np.empty((steps, n, d), dtype=np.float32)
+        self.rewards = np.zeros((steps, n), dtype=np.float32)
+        self.feats = torch.empty(0)
+        self.t = 0
+        self._feat = self._prev = torch.empty(0)
+
+    def __call__(self, obs: NDArray[np.uint8], infos: list[dict[str, Any]]) -> NDArray[np.float32]:
+        t = self.t
+        if t == 0:  # the first frame: previous frame = current frame
+            self._feat = self._prev = self.net.features(obs)
+            self.feats = torch.empty((len(self.actions) + 1, *self._feat.shape),
+                                     dtype=torch.float16)
+            self.feats[0] = self._feat.cpu()
+        with torch.no_grad():
+            a = self.actor(self._feat, self._prev).cpu().numpy()
+        a = np.clip(a + self.noise[t], -1.0, 1.0) if self.noisy else a
+        self.actions[t] = a
+        self.ref_actions[t] = np.stack([i["reference_action"] for i in infos])
+        return a
+
+    def on_step(self, t: int, _actions: NDArray[Any], obs: NDArray[np.uint8],
+                rewards: NDArray[np.float32], _infos: list[dict[str, Any]]) -> None:
+        """:func:`run_lockstep`'s hook: the new frames' features become the current ones."""
+        self.rewards[t] = rewards
+        self._prev, self._feat = self._feat, self.net.features(obs)
+        self.feats[t + 1] = self._feat.cpu()
+        self.t = t + 1
+
+
+def run_test_episodes(
+    cfg: RacingConfig, envs: list[gym.Env], net: FeatureNet, actor: Actor,
+    buffer: FeatureReplayBuffer | None, epoch: int,
+) -> TestRound:
+    """The epoch's episodes in lockstep; each is stored in the buffer as it ends.
+
+    The first ``n_testing_episodes`` envs drive the actor deterministically (the test
+    episodes); the others (``explore_episodes``) add Ornstein-Uhlenbeck noise of std
+    ``explore_steer_noise`` to its steering and only feed the replay.
+    """
+    n, steps = len(envs), cfg.l_testing_episodes
+    n_test = cfg.n_testing_episodes
+    seeds = [episode_seed(cfg, epoch, k) for k in range(n)]
+    d = envs[0].action_space.shape[0]
+    noise = np.zeros((steps, n, d), dtype=np.float32)
+    if n > n_test:  # one noise stream per exploration episode, seeded by (seed, epoch)
+        rng = np.random.default_rng([cfg.seed, epoch, 1])
+        for k in range(n_test, n):
+            noise[:, k] = steering_noise(rng, steps, d, cfg.explore_steer_noise,
+                                         cfg.dataset_noise_corr_s)
+    driver = LockstepActor(net, actor, steps, noise)
+    actor.eval()
+    records = run_lockstep(envs, driver, seeds, steps, on_step=driver.on_step,
+                           desc=f"epoch {epoch} test episodes")
+    actor.train()
+    results = []
+    for k, rec in enumerate(records):
+        if buffer is not None:
+            buffer.add_episode(driver.feats[:, k], driver.actions[:, k],
+                               driver.ref_actions[:, k], driver.rewards[:, k])
+        if k < n_test:
+            results.append(EpisodeResult(epoch, k, rec.seed, rec.total_reward, rec.steps,
+                                         rec.recoveries, rec.laps))
+    return TestRound(results, (n - n_test) * steps,
+                     float(np.abs(driver.actions[:, :n_test]).mean()),
+                     float(np.abs(driver.ref_actions[:, :n_test]).mean()))
+
+
+@dataclass(frozen=True)
+class LabelledDataset:
+    """The supervised dataset as the RL stage reads it: frozen features and the bot's labels.
+
+    ``feat`` ``(N, F)`` float16, ``prev`` ``(N,)`` index of each row's previous frame,
+    ``labels`` ``(N, d)`` (the bot's action), ``actions`` ``(N, d)`` (the executed action).
+    """
+
+    feat: Tensor
+    prev: Tensor
+    labels: Tensor
+    actions: Tensor
+
+    @classmethod
+    def build(cls, feats: Tensor, data: dict[str, NDArray[Any]]) -> LabelledDataset:
+        """From :func:`collect_dataset`'s output and the frames' frozen features."""
+        return cls(feats.to(torch.float16).cpu(),
+                   torch.from_numpy(previous_index(data["is_first"])),
+                   torch.from_numpy(data["labels"]), torch.from_numpy(data["actions"]))
+
+    def loss7(self, actor: Actor, eps: float) -> float:
+        """Loss (7) of ``actor`` on every row (what pretraining minimised)."""
+        return diag.dataset_loss(actor, self.feat, self.feat[self.prev], self.labels, eps)
+
+
+def save_dataset(dataset: LabelledDataset, path: Path) -> None:
+    atomic_write(path, lambda f: torch.save(asdict(dataset), f))
+
+
