@@ -57,16 +57,13 @@ from __future__ import annotations
 
 import argparse
 import copy
-import csv
 import dataclasses
-import json
 import math
-import os
 import shlex
 import sys
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -78,8 +75,19 @@ from torch import Tensor, nn
 from regq_agent.buffer import TransitionBuffer
 from regq_agent.checkpoint import load_checkpoint, save_checkpoint
 from regq_agent.cli import Parser, UsageError, add_dataclass_arguments, dataclass_from_args, option
+from regq_agent.ddpg_env import (
+    LiveActor,
+    RunningMeanStd,
+    actor_snapshot,
+    base_id,
+    code_version,
+    evaluate_policy,
+    make_env,
+    reference_mean_return,
+)
 from regq_agent.fastgrad import FastDDPGUpdate
 from regq_agent.fastgrad import supports as fast_update_supports
+from regq_agent.fig6 import plot_eval
 from regq_agent.losses import (
     critic_td_loss,
     ddpg_regularised_actor_loss,
@@ -88,16 +96,17 @@ from regq_agent.losses import (
 )
 from regq_agent.networks import MLPActor, MLPCritic
 from regq_envs.atomic import write_csv, write_json
-from regq_envs.rollout import run_episodes
 
 __all__ = [
-    "FIG6_ENVS",
-    "FIG6_VARIANTS",
+    "AutogradDDPGUpdate",
     "DDPGConfig",
+    "LiveActor",
+    "RunningMeanStd",
+    "actor_snapshot",
     "alpha_at",
-    "export_reference",
-    "fig6_main",
+    "config_parser",
     "main",
+    "parse_config",
     "train",
 ]
 
@@ -240,17 +249,6 @@ def alpha_at(cfg: DDPGConfig, step: int) -> float:
     return alpha
 
 
-# ============================================================================================
-# Environment glue (labels come from regq_envs; nothing else env-specific lives here)
-# ============================================================================================
-
-
-def _base_id(env_id: str) -> str:
-    from regq_envs.labels import LABELLED_TASKS
-
-    return LABELLED_TASKS[env_id][0] if env_id in LABELLED_TASKS else env_id
-
-
 def _reference_name(cfg: DDPGConfig) -> str | None:
     """Which reference labels the training env (``None``: unlabelled, plain DDPG only)."""
     from regq_envs.references import shipped_references
@@ -259,203 +257,14 @@ def _reference_name(cfg: DDPGConfig) -> str | None:
         return None
     if cfg.reference:
         return cfg.reference
-    base = _base_id(cfg.env)
+    base = base_id(cfg.env)
     return base if base in shipped_references() else None
-
-
-def make_env(env_id: str, reference: str | None) -> gym.Env[Any, Any]:
-    """The task, labelled with ``reference`` if given, Dict observations flattened."""
-    import regq_envs  # noqa: F401  (registers the RegQ ids)
-    from regq_envs.labels import LabelWrapper
-
-    base = _base_id(env_id)
-    if base.startswith("Fetch"):
-        import gymnasium_robotics
-
-        gym.register_envs(gymnasium_robotics)
-    env = gym.make(base)
-    if reference is not None:
-        env = LabelWrapper(env, reference)
-    if isinstance(env.observation_space, gym.spaces.Dict):
-        env = gym.wrappers.FlattenObservation(env)
-    return env
-
-
-def _code_version() -> str | None:
-    """``git describe``-like id of the regq source tree (``+dirty`` if edited), if in a checkout."""
-    import subprocess
-
-    root = Path(__file__).resolve().parent.parent
-    try:
-        head = subprocess.run(["git", "-C", str(root), "rev-parse", "--short", "HEAD"],
-                              capture_output=True, text=True, timeout=5, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--",
-                                "regq_agent", "regq_envs"], capture_output=True, text=True,
-                               timeout=5, check=True).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return head + ("+dirty" if dirty else "")
-
-
-def reference_mean_return(reference: str | None) -> float | None:
-    """The reference actor's measured mean return from its metadata, if recorded."""
-    if reference is None:
-        return None
-    from regq_envs.references import reference_metadata
-
-    try:
-        value = reference_metadata(reference).get("evaluation", {}).get("mean_return")
-    except (FileNotFoundError, ValueError):
-        return None
-    return float(value) if value is not None else None
-
-
-# ============================================================================================
-# Observation statistics, the numpy actor snapshot, run-folder files
-# ============================================================================================
-
-
-class RunningMeanStd:
-    """Running mean/variance of observations (Chan et al. parallel update), float64.
-
-    ``std`` is floored at 0.1, as Baselines' ``RunningMeanStd(epsilon=1e-2)`` floors the variance.
-    """
-
-    def __init__(self, dim: int) -> None:
-        self.mean = np.zeros(dim)
-        self.var = np.ones(dim)
-        self.count = 1e-4
-
-    def update(self, batch: np.ndarray) -> None:
-        """Merge a batch of observations ``(N, dim)``."""
-        n = batch.shape[0]
-        if n == 0:
-            return
-        b_mean, b_var = batch.mean(axis=0), batch.var(axis=0)
-        delta = b_mean - self.mean
-        total = self.count + n
-        self.mean = self.mean + delta * n / total
-        self.var = (self.var * self.count + b_var * n + delta**2 * self.count * n / total) / total
-        self.count = total
-
-    @property
-    def std(self) -> np.ndarray:
-        """Standard deviation used to normalise, ``>= 0.1``."""
-        return np.sqrt(np.maximum(self.var, 1e-2))
-
-    def state_dict(self) -> dict[str, Any]:
-        """As tensors (checkpoints load with ``weights_only=True``)."""
-        return {"mean": torch.from_numpy(self.mean.copy()),
-                "var": torch.from_numpy(self.var.copy()), "count": float(self.count)}
-
-    def load_state_dict(self, state: dict[str, Any]) -> None:
-        """Restore from :meth:`state_dict`."""
-        self.mean, self.var = state["mean"].numpy().copy(), state["var"].numpy().copy()
-        self.count = float(state["count"])
-
-
-def actor_snapshot(actor: MLPActor, rms: RunningMeanStd | None, obs_clip: float,
-                   low: np.ndarray, high: np.ndarray) -> Any:
-    """The actor (with its observation normaliser) as a numpy ``regq_envs`` reference actor.
-
-    This is what :func:`export_reference` saves; :class:`LiveActor` computes the same function
-    without copying the weights.
-    """
-    from regq_envs.references import MLPReference
-
-    linears = [m for m in actor.net if isinstance(m, nn.Linear)]
-    norms = [m for m in actor.net if isinstance(m, nn.LayerNorm)]
-    if rms is None:
-        mean, std, obs_clip = np.zeros(actor.obs_dim), np.ones(actor.obs_dim), 1e30
-    else:
-        mean, std = rms.mean, rms.std
-    return MLPReference(
-        weights=[m.weight.detach().numpy().T for m in linears],
-        biases=[m.bias.detach().numpy() for m in linears],
-        ln_scales=[m.weight.detach().numpy() for m in norms],
-        ln_offsets=[m.bias.detach().numpy() for m in norms],
-        layer_norm_eps=norms[0].eps if norms else 1e-5,
-        activation="relu", obs_mean=mean, obs_std=std, obs_clip=obs_clip,
-        action_low=low, action_high=high)
-
-
-class LiveActor:
-    """Numpy forward pass over *views* of a torch ``MLPActor``'s parameters (no copies).
-
-    The optimiser and the parameter-noise perturbation write the torch parameters in place, so
-    this object always acts with the current weights and never needs refreshing: acting one
-    observation at a time costs a few numpy calls instead of a dozen torch dispatches.
-
-    Args:
-        actor: the torch actor (CPU, float32).
-        obs_mean, obs_std: float32 normaliser arrays, updated in place by the caller.
-        obs_clip: normalised observations are clipped to +-this.
-        low, high: action bounds (env units).
-    """
-
-    def __init__(self, actor: MLPActor, obs_mean: np.ndarray, obs_std: np.ndarray,
-                 obs_clip: float, low: np.ndarray, high: np.ndarray) -> None:
-        mods = list(actor.net)
-        self.layers: list[tuple[np.ndarray, np.ndarray, Any]] = []
-        for i, m in enumerate(mods):
-            if isinstance(m, nn.Linear):
-                norm = mods[i + 1] if i + 1 < len(mods) and isinstance(mods[i + 1],
-                                                                       nn.LayerNorm) else None
-                self.layers.append((m.weight.detach().numpy().T, m.bias.detach().numpy(), norm))
-        self.obs_mean, self.obs_std, self.obs_clip = obs_mean, obs_std, obs_clip
-        self.mid, self.half = (high + low) / 2, (high - low) / 2
-
-    def normalised_action(self, obs: np.ndarray) -> np.ndarray:
-        """Actor output in ``[-1, 1]`` for one observation ``(O,)`` (or a batch ``(B, O)``)."""
-        z = np.clip((obs - self.obs_mean) / self.obs_std, -self.obs_clip, self.obs_clip)
-        last = len(self.layers) - 1
-        for i, (w, b, norm) in enumerate(self.layers):
-            z = z @ w + b
-            if i < last:
-                if norm is not None:
-                    z = (z - z.mean(-1, keepdims=True)) / np.sqrt(
-                        z.var(-1, keepdims=True) + norm.eps) * norm.weight.detach().numpy() \
-                        + norm.bias.detach().numpy()
-                z = np.maximum(z, 0.0)
-        return np.tanh(z)
-
-    def __call__(self, obs: np.ndarray) -> np.ndarray:
-        """Action in env units."""
-        return self.mid + self.normalised_action(np.asarray(obs, dtype=np.float32)) * self.half
-
-
-def evaluate_policy(env: gym.Env[Any, Any], policy: Any, episodes: int, seed: int) -> np.ndarray:
-    """Returns of ``episodes`` episodes of ``policy(obs) -> env action``; seeds ``seed + k``."""
-    records = run_episodes(env, lambda obs, info: policy(obs), range(seed, seed + episodes))
-    return np.array([r.total_reward for r in records])
 
 
 def _write_eval_csv(path: Path, rows: list[dict[str, Any]]) -> None:
     """Rewrite the whole CSV atomically from the rows held in the checkpoint."""
     write_csv(path, EVAL_FIELDS, rows, lineterminator="\n")
 
-
-def _plot_eval(path: Path, rows: list[dict[str, Any]], title: str, ref_mean: float | None) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    steps = np.array([r["step"] for r in rows], dtype=float)
-    mean = np.array([r["eval_return_mean"] for r in rows], dtype=float)
-    std = np.array([r["eval_return_std"] for r in rows], dtype=float)
-    fig, ax = plt.subplots(figsize=(6, 3.5))
-    ax.plot(steps, mean, label="DDPG actor (eval mean)")
-    ax.fill_between(steps, mean - std, mean + std, alpha=0.25)
-    if ref_mean is not None:
-        ax.axhline(ref_mean, color="black", lw=2, label="reference actor")
-    ax.set_xlabel("environment steps")
-    ax.set_ylabel("episode return")
-    ax.set_title(title)
-    ax.legend(loc="best")
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
 
 
 # ============================================================================================
@@ -639,7 +448,7 @@ def train(cfg: DDPGConfig, command: str | None = None) -> dict[str, Any]:
     config_json = {**dataclasses.asdict(cfg), "reference_resolved": reference,
                    "command": command or shlex.join([sys.executable, *sys.argv]),
                    "obs_dim": obs_dim, "act_dim": act_dim, "torch": torch.__version__,
-                   "gymnasium": gym.__version__, "code_version": _code_version()}
+                   "gymnasium": gym.__version__, "code_version": code_version()}
     write_json(out / "config.json", config_json)
     writer = None
     if cfg.tensorboard:
@@ -805,237 +614,13 @@ def train(cfg: DDPGConfig, command: str | None = None) -> dict[str, Any]:
     eval_env.close()
     if writer is not None:
         writer.close()
-    _plot_eval(out / "eval.png", eval_rows, f"{_base_id(cfg.env)}  alpha={cfg.alpha}  "
+    plot_eval(out / "eval.png", eval_rows, f"{base_id(cfg.env)}  alpha={cfg.alpha}  "
                f"seed={cfg.seed}", reference_mean_return(reference))
     sps = (step - steps_at_start) / max(time.perf_counter() - time_at_start - eval_seconds, 1e-9)
     write_json(out / "done.json",
                {"step": step, "final_eval_return_mean": eval_rows[-1]["eval_return_mean"],
                 "steps_per_second_this_session": round(sps, 1)})
     return {"out": out, "step": step, "finished": True, "eval": eval_rows, "sps": sps}
-
-
-# ============================================================================================
-# Exporting a trained actor as a reference actor (.npz + .json, read by regq_envs)
-# ============================================================================================
-
-
-def export_reference(run_dir: str | os.PathLike[str], out_path: str | os.PathLike[str],
-                     episodes: int = 10, seed: int = 12345) -> dict[str, Any]:
-    """Turn a run's final actor into a ``regq-mlp-actor`` file and measure its return.
-
-    Args:
-        run_dir: a run folder with ``checkpoint.pt`` and ``config.json``.
-        out_path: file to write (``.npz`` added; the ``.json`` sidecar goes next to it).
-        episodes: evaluation episodes for the recorded mean/std return.
-        seed: first evaluation seed (episodes use ``seed, seed + 1, ...``).
-
-    Returns:
-        The metadata written to the sidecar.
-    """
-    run = Path(run_dir)
-    ck = load_checkpoint(run / CHECKPOINT)
-    cfg_json = json.loads((run / "config.json").read_text())
-    cfg = DDPGConfig(**{f.name: cfg_json[f.name] for f in dataclasses.fields(DDPGConfig)
-                        if f.name in cfg_json})
-    cfg.hidden = tuple(cfg.hidden)
-    actor = MLPActor(ck["obs_dim"], ck["act_dim"], cfg.hidden, cfg.layer_norm)
-    actor.load_state_dict(ck["actor"])
-    rms = RunningMeanStd(ck["obs_dim"])
-    rms.load_state_dict(ck["rms"])
-    ref = actor_snapshot(actor, rms if cfg.normalize_observations else None, cfg.obs_clip,
-                         ck["action_low"].numpy(), ck["action_high"].numpy())
-    env = make_env(cfg.env, None)
-    returns = evaluate_policy(env, ref, episodes, seed)
-    env.close()
-    metadata = {
-        "env_id": _base_id(cfg.env),
-        "kind": "mlp",
-        "description": f"DDPG actor: MLP {'-'.join(map(str, cfg.hidden))}, ReLU"
-                       f"{', LayerNorm' if cfg.layer_norm else ''}, tanh output, observations "
-                       f"normalised by the training run's running mean/std",
-        "trained_by": {"algorithm": f"regq_agent.ddpg (alpha={cfg.alpha})",
-                       "command": cfg_json.get("command"), "steps": int(ck["step"]),
-                       "seed": cfg.seed, "noise": cfg.noise,
-                       "wall_s": round(float(ck["wall_s"]), 1),
-                       "torch": cfg_json.get("torch"), "gymnasium": cfg_json.get("gymnasium"),
-                       "code_version": cfg_json.get("code_version")},
-        "evaluation": {"episodes": episodes, "seeds": f"{seed}..{seed + episodes - 1}",
-                       "mean_return": round(float(returns.mean()), 2),
-                       "std_return": round(float(returns.std()), 2),
-                       "returns": [round(float(r), 2) for r in returns]},
-    }
-    ref.save(out_path, metadata)
-    return metadata
-
-
-def export_main(argv: Sequence[str]) -> int:
-    """``python -m regq_agent.ddpg export RUN_DIR --out FILE [--episodes 10]``."""
-    p = Parser(prog="python -m regq_agent.ddpg export",
-                                description="Write a run's actor as a reference actor file.")
-    p.add_argument("run_dir", help="run folder with checkpoint.pt")
-    p.add_argument("--out", required=True, help="output file (.npz added), e.g. "
-                   "assets/references/HalfCheetah-v5")
-    p.add_argument("--episodes", type=int, default=10, help="evaluation episodes")
-    p.add_argument("--seed", type=int, default=12345, help="first evaluation seed")
-    a = p.parse_args(argv)
-    meta = export_reference(a.run_dir, a.out, a.episodes, a.seed)
-    ev = meta["evaluation"]
-    print(f"wrote {Path(a.out).with_suffix('.npz')}: mean return {ev['mean_return']:.1f} "
-          f"+- {ev['std_return']:.1f} over {ev['episodes']} episodes")
-    return 0
-
-
-# ============================================================================================
-# The paper's Fig. 6: 4 tasks x {0, 0.1, decay} x seeds
-# ============================================================================================
-
-FIG6_ENVS = ("HalfCheetah-v5", "Hopper-v5", "InvertedDoublePendulum-v5", "Swimmer-v5")
-FIG6_VARIANTS = ("0", "0.1", "decay")
-
-
-@dataclass
-class _Trial:
-    env: str
-    variant: str
-    seed: int
-    run_dir: Path
-    argv: list[str] = field(default_factory=list)
-
-
-def _run_trial(trial: _Trial) -> str:
-    cfg = parse_config(trial.argv)
-    train(cfg, command=shlex.join(["python", "-m", "regq_agent.ddpg", *trial.argv]))
-    return str(trial.run_dir)
-
-
-def fig6_main(argv: Sequence[str] | None = None) -> int:
-    """``python -m regq_agent.ddpg fig6``: run (resumably) and aggregate the Fig. 6 comparison.
-
-    Defaults: 4 tasks x {0, 0.1, decay} x 5 seeds x 200k env steps, evaluated every 10k steps
-    on 5 episodes, 2 trials at a time (12M env steps; results/README.md has the wall-clocks).
-
-    Finished trials (``done.json`` present) are skipped; unfinished ones resume from their
-    checkpoint. Writes ``<csv>`` (env, variant, seed, steps, eval_return, eval_return_std) and
-    ``<png_prefix>_<env>.png`` per task: mean over seeds with a +-1 std band per variant and the
-    reference actor's mean return as a black line (as the paper's Fig. 6).
-    """
-    p = Parser(prog="python -m regq_agent.ddpg fig6",
-                                formatter_class=argparse.ArgumentDefaultsHelpFormatter,
-                                description=fig6_main.__doc__)
-    p.add_argument("--envs", nargs="+", default=list(FIG6_ENVS), help="tasks")
-    p.add_argument("--variants", nargs="+", default=list(FIG6_VARIANTS), help="alpha schedules")
-    p.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4], help="seeds")
-    p.add_argument("--steps", type=int, default=200_000, help="env steps per trial")
-    p.add_argument("--eval-every", type=int, default=10_000,
-                   help="env steps between evaluations")
-    p.add_argument("--eval-episodes", type=int, default=5, help="episodes per evaluation")
-    p.add_argument("--runs-dir", default="runs/mujoco_fig6", help="one folder per trial")
-    p.add_argument("--csv", default="results/mujoco_fig6.csv", help="aggregated results")
-    p.add_argument("--png-prefix", default="results/mujoco_fig6", help="PNG per task prefix")
-    p.add_argument("--jobs", type=int, default=2, help="trials run in parallel (1 thread each)")
-    p.add_argument("--no-run", action="store_true", help="only aggregate existing trials")
-    p.add_argument("--extra", default="", help="extra DDPG flags for every trial, one string")
-    a = p.parse_args(argv)
-
-    trials = []
-    for env_id in a.envs:
-        for variant in a.variants:
-            for seed in a.seeds:
-                run_dir = Path(a.runs_dir) / env_id / f"alpha_{variant}" / f"seed_{seed}"
-                targv = ["--env", env_id, "--alpha", variant, "--seed", str(seed),
-                         "--steps", str(a.steps), "--eval-every", str(a.eval_every),
-                         "--eval-episodes", str(a.eval_episodes), "--out", str(run_dir),
-                         "--resume", "--no-progress", *shlex.split(a.extra)]
-                trials.append(_Trial(env_id, variant, seed, run_dir, targv))
-    todo = [t for t in trials if not _trial_finished(t.run_dir, a.steps)]
-    if not a.no_run and todo:
-        from tqdm import tqdm
-
-        print(f"fig6: {len(trials) - len(todo)} of {len(trials)} trials done, running "
-              f"{len(todo)} ({a.jobs} at a time)", flush=True)
-        if a.jobs == 1:
-            for t in tqdm(todo, desc="fig6 trials"):
-                _run_trial(t)
-        else:
-            import multiprocessing as mp
-            from concurrent.futures import ProcessPoolExecutor, as_completed
-
-            with ProcessPoolExecutor(a.jobs, mp_context=mp.get_context("spawn")) as pool:
-                futures = [pool.submit(_run_trial, t) for t in todo]
-                for fut in tqdm(as_completed(futures), total=len(futures), desc="fig6 trials"):
-                    fut.result()
-    _aggregate_fig6(trials, Path(a.csv), a.png_prefix)
-    return 0
-
-
-def _trial_finished(run_dir: Path, steps: int) -> bool:
-    done = run_dir / "done.json"
-    if not done.is_file():
-        return False
-    try:
-        return int(json.loads(done.read_text())["step"]) >= steps
-    except (ValueError, KeyError):
-        return False
-
-
-def _aggregate_fig6(trials: list[_Trial], csv_path: Path, png_prefix: str) -> None:
-    rows = []
-    for t in trials:
-        path = t.run_dir / EVAL_CSV
-        if not path.is_file():
-            continue
-        with open(path, newline="") as f:
-            for r in csv.DictReader(f):
-                rows.append({"env": t.env, "variant": t.variant, "seed": t.seed,
-                             "steps": int(r["step"]), "eval_return": float(r["eval_return_mean"]),
-                             "eval_return_std": float(r["eval_return_std"])})
-    write_csv(csv_path, ["env", "variant", "seed", "steps", "eval_return", "eval_return_std"],
-              rows, lineterminator="\n")
-    plot_fig6(csv_path, png_prefix)
-
-
-def plot_fig6(csv_path: Path, png_prefix: str) -> list[str]:
-    """One PNG per task from a Fig. 6 CSV: mean +- std over seeds per variant, reference line.
-
-    Returns the PNG paths written.
-    """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    with open(csv_path, newline="") as f:
-        rows = [{"env": r["env"], "variant": r["variant"], "seed": int(r["seed"]),
-                 "steps": int(r["steps"]), "eval_return": float(r["eval_return"])}
-                for r in csv.DictReader(f)]
-    labels = {"0": "alpha = 0 (DDPG)", "0.1": "alpha = 0.1", "decay": "alpha: exp. decay"}
-    written = []
-    for env_id in dict.fromkeys(r["env"] for r in rows):
-        env_rows = [r for r in rows if r["env"] == env_id]
-        fig, ax = plt.subplots(figsize=(6, 3.5))
-        for variant in dict.fromkeys(r["variant"] for r in env_rows):
-            vr = [r for r in env_rows if r["variant"] == variant]
-            if not vr:
-                continue
-            steps = sorted({r["steps"] for r in vr})
-            per_step = [[r["eval_return"] for r in vr if r["steps"] == s] for s in steps]
-            mean = np.array([np.mean(v) for v in per_step])
-            std = np.array([np.std(v) for v in per_step])
-            n_seeds = len({r["seed"] for r in vr})
-            ax.plot(steps, mean, label=f"{labels.get(variant, variant)} ({n_seeds} seeds)")
-            ax.fill_between(steps, mean - std, mean + std, alpha=0.2)
-        ref_mean = reference_mean_return(env_id)
-        if ref_mean is not None:
-            ax.axhline(ref_mean, color="black", lw=2, label="reference actor")
-        ax.set_title(env_id)
-        ax.set_xlabel("environment steps")
-        ax.set_ylabel("evaluation return")
-        ax.legend(loc="best", fontsize=8)
-        fig.tight_layout()
-        fig.savefig(f"{png_prefix}_{env_id}.png", dpi=100)
-        plt.close(fig)
-        written.append(f"{png_prefix}_{env_id}.png")
-    return written
 
 
 # ============================================================================================
@@ -1047,8 +632,12 @@ def main(argv: list[str] | None = None) -> int:
     """``python -m regq_agent.ddpg [export|fig6] ...``; returns the exit status."""
     args = list(sys.argv[1:] if argv is None else argv)
     if args and args[0] == "export":
+        from regq_agent.ddpg_export import export_main
+
         return export_main(args[1:])
     if args and args[0] == "fig6":
+        from regq_agent.fig6 import fig6_main
+
         return fig6_main(args[1:])
     cfg = parse_config(args)
     result = train(cfg, command=shlex.join(["python", "-m", "regq_agent.ddpg", *args]))

@@ -16,10 +16,11 @@ from pathlib import Path
 
 import numpy as np
 
-from regq_agent.ddpg import plot_fig6, reference_mean_return
+from regq_agent.ddpg_env import reference_mean_return
+from regq_agent.fig6 import plot_fig6
 from regq_agent.greedy import read_metrics
 from regq_agent.plots import plot_epochs
-from regq_agent.sweep import aggregate, best_alpha_key, sample_efficiency
+from regq_agent.sweep import aggregate, aggregate_ablation, best_alpha_key, sample_efficiency
 
 HERE = Path(__file__).resolve().parent
 VARIANTS = {"0": "alpha = 0 (DDPG)", "0.1": "alpha = 0.1", "decay": "alpha decay"}
@@ -85,7 +86,9 @@ def racing_table(run: Path) -> str:
 PROBE_FIELDS = {"steer_range": 0.25, "dataset_size": None, "dataset_steer_noise": None,
                 "dataset_noise_corr_s": 0.0, "alpha": None, "actor_lr": None, "critic_lr": None,
                 "rho_eps": None, "supervised_eps": None, "dataset_in_replay": False,
-                "n_gd_update_critic": None, "n_gd_update_actor": None}
+                "n_gd_update_critic": None, "n_gd_update_actor": None, "rho_form": "paper",
+                "weight_form": "q_ref", "boundary_weight": 1.0, "actor_dataset_share": 0.0,
+                "rl_soft_update": 1.0}
 
 
 def _cell(value: object) -> str:
@@ -106,6 +109,44 @@ def probes_table(folder: Path) -> str:
         cells = [_cell(cfg.get(k, default)) for k, default in PROBE_FIELDS.items()]
         lines.append(f"| {run.name} | " + " | ".join(cells) + " | "
                      + ", ".join(f"{v:.1f}" for v in per_epoch) + " |")
+    return "\n".join(lines)
+
+
+def default_runs_table(runs: list[Path]) -> str:
+    """The default runs of several seeds: each seed's pretrained actor (epoch 0), its best epoch
+    mean after epoch 0 and its last epoch, as % of the bot's mean, and the RL stage's gain."""
+    lines = ["| run | seed | epochs | pretrained (epoch 0) | best after epoch 0 (epoch) | "
+             "gain, points | last epoch | last - pretrained |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|"]
+    gains = []
+    for run in runs:
+        bot, tests = read_metrics(run)
+        bot_mean = float(np.mean([r.total_reward for r in bot]))
+        means = {e: 100 * float(np.mean([r.total_reward for r in tests if r.epoch == e]))
+                 / bot_mean for e in sorted({r.epoch for r in tests})}
+        if len(means) < 2:
+            continue
+        best = max((e for e in means if e >= 1), key=lambda e: means[e])
+        last = max(means)
+        gains.append(means[best] - means[0])
+        seed = json.loads((run / "config.json").read_text())["seed"]
+        lines.append(f"| {run.name} | {seed} | {last} | {means[0]:.1f} | {means[best]:.1f} "
+                     f"({best}) | {means[best] - means[0]:+.1f} | {means[last]:.1f} | "
+                     f"{means[last] - means[0]:+.1f} |")
+    if gains:
+        lines.append(f"\nGain at the best epoch after epoch 0: {np.mean(gains):+.1f} +- "
+                     f"{np.std(gains):.1f} points over {len(gains)} seed(s).")
+    return "\n".join(lines)
+
+
+def ablation_table(rows: list[dict]) -> str:
+    """The ablation of the default RL stage, from ``aggregate_ablation``'s rows."""
+    lines = ["| variant | what | seeds | pretrained | best after epoch 0 | gain (+- std) | "
+             "last epoch | last - pretrained (+- std) |", "|---|---|---|---:|---:|---:|---:|---:|"]
+    lines += [f"| {r['variant']} | {r['what']} | {r['seeds']} | {r['pct_pretrained_mean']} | "
+              f"{r['pct_best_mean_rl']} | {r['gain_best_rl']:+} +- {r['gain_best_rl_std']} | "
+              f"{r['pct_last_mean']} | {r['gain_last']:+} +- {r['gain_last_std']} |"
+              for r in rows]
     return "\n".join(lines)
 
 
@@ -161,6 +202,14 @@ def main() -> None:
     for run in sorted(HERE.glob("racing_*_seed*")):
         print(f"\n## Racing, {run.name}\n")
         print(racing_table(run))
+    defaults = sorted(HERE.glob("racing_cpu_alpha100_seed*"))
+    if defaults:
+        print("\n## Racing, the default config on every seed run so far\n")
+        print(default_runs_table(defaults))
+    if (HERE / "racing_ablation" / "ablation.json").exists():
+        print("\n## Racing, ablation of the default RL stage (-> racing_ablation.csv)\n")
+        print(ablation_table(aggregate_ablation(HERE / "racing_ablation",
+                                                HERE / "racing_ablation.csv")))
     sweep = HERE / "racing_sweep"
     if (sweep / "sweep.json").exists():
         print("\n## Racing, alpha sweep (racing_sweep/ -> racing_alpha_sweep.csv + plots)\n")

@@ -17,11 +17,11 @@ from regq_agent.ddpg import (
     actor_snapshot,
     alpha_at,
     config_parser,
-    fig6_main,
     main,
     parse_config,
     train,
 )
+from regq_agent.fig6 import fig6_main
 from regq_agent.networks import MLPActor
 from regq_envs.references import MLPReference, load_reference
 

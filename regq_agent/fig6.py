@@ -1,0 +1,200 @@
+"""The paper's Fig. 6 on MuJoCo: 4 tasks x {0, 0.1, decay} x seeds of regularised DDPG, run
+resumably and aggregated into one CSV and a plot per task; and the per-run eval plot.
+
+    python -m regq_agent.ddpg fig6 --steps 100000 --seeds 0 1 2 3 4 --jobs 2
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import shlex
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from regq_agent.cli import Parser
+from regq_agent.ddpg_env import reference_mean_return
+from regq_envs.atomic import write_csv
+
+EVAL_CSV = "eval.csv"  # what each DDPG run folder holds (regq_agent.ddpg writes it)
+FIG6_ENVS = ("HalfCheetah-v5", "Hopper-v5", "InvertedDoublePendulum-v5", "Swimmer-v5")
+FIG6_VARIANTS = ("0", "0.1", "decay")
+
+
+@dataclass
+class _Trial:
+    env: str
+    variant: str
+    seed: int
+    run_dir: Path
+    argv: list[str] = field(default_factory=list)
+
+
+def _run_trial(trial: _Trial) -> str:
+    from regq_agent.ddpg import parse_config, train
+
+    cfg = parse_config(trial.argv)
+    train(cfg, command=shlex.join(["python", "-m", "regq_agent.ddpg", *trial.argv]))
+    return str(trial.run_dir)
+
+
+def fig6_main(argv: Sequence[str] | None = None) -> int:
+    """``python -m regq_agent.ddpg fig6``: run (resumably) and aggregate the Fig. 6 comparison.
+
+    Defaults: 4 tasks x {0, 0.1, decay} x 5 seeds x 200k env steps, evaluated every 10k steps
+    on 5 episodes, 2 trials at a time (12M env steps; results/README.md has the wall-clocks).
+
+    Finished trials (``done.json`` present) are skipped; unfinished ones resume from their
+    checkpoint. Writes ``<csv>`` (env, variant, seed, steps, eval_return, eval_return_std) and
+    ``<png_prefix>_<env>.png`` per task: mean over seeds with a +-1 std band per variant and the
+    reference actor's mean return as a black line (as the paper's Fig. 6).
+    """
+    p = Parser(prog="python -m regq_agent.ddpg fig6",
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+                                description=fig6_main.__doc__)
+    p.add_argument("--envs", nargs="+", default=list(FIG6_ENVS), help="tasks")
+    p.add_argument("--variants", nargs="+", default=list(FIG6_VARIANTS), help="alpha schedules")
+    p.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4], help="seeds")
+    p.add_argument("--steps", type=int, default=200_000, help="env steps per trial")
+    p.add_argument("--eval-every", type=int, default=10_000,
+                   help="env steps between evaluations")
+    p.add_argument("--eval-episodes", type=int, default=5, help="episodes per evaluation")
+    p.add_argument("--runs-dir", default="runs/mujoco_fig6", help="one folder per trial")
+    p.add_argument("--csv", default="results/mujoco_fig6.csv", help="aggregated results")
+    p.add_argument("--png-prefix", default="results/mujoco_fig6", help="PNG per task prefix")
+    p.add_argument("--jobs", type=int, default=2, help="trials run in parallel (1 thread each)")
+    p.add_argument("--no-run", action="store_true", help="only aggregate existing trials")
+    p.add_argument("--extra", default="", help="extra DDPG flags for every trial, one string")
+    a = p.parse_args(argv)
+
+    trials = []
+    for env_id in a.envs:
+        for variant in a.variants:
+            for seed in a.seeds:
+                run_dir = Path(a.runs_dir) / env_id / f"alpha_{variant}" / f"seed_{seed}"
+                targv = ["--env", env_id, "--alpha", variant, "--seed", str(seed),
+                         "--steps", str(a.steps), "--eval-every", str(a.eval_every),
+                         "--eval-episodes", str(a.eval_episodes), "--out", str(run_dir),
+                         "--resume", "--no-progress", *shlex.split(a.extra)]
+                trials.append(_Trial(env_id, variant, seed, run_dir, targv))
+    todo = [t for t in trials if not _trial_finished(t.run_dir, a.steps)]
+    if not a.no_run and todo:
+        from tqdm import tqdm
+
+        print(f"fig6: {len(trials) - len(todo)} of {len(trials)} trials done, running "
+              f"{len(todo)} ({a.jobs} at a time)", flush=True)
+        if a.jobs == 1:
+            for t in tqdm(todo, desc="fig6 trials"):
+                _run_trial(t)
+        else:
+            import multiprocessing as mp
+            from concurrent.futures import ProcessPoolExecutor, as_completed
+
+            with ProcessPoolExecutor(a.jobs, mp_context=mp.get_context("spawn")) as pool:
+                futures = [pool.submit(_run_trial, t) for t in todo]
+                for fut in tqdm(as_completed(futures), total=len(futures), desc="fig6 trials"):
+                    fut.result()
+    _aggregate_fig6(trials, Path(a.csv), a.png_prefix)
+    return 0
+
+
+def _trial_finished(run_dir: Path, steps: int) -> bool:
+    done = run_dir / "done.json"
+    if not done.is_file():
+        return False
+    try:
+        return int(json.loads(done.read_text())["step"]) >= steps
+    except (ValueError, KeyError):
+        return False
+
+
+def _aggregate_fig6(trials: list[_Trial], csv_path: Path, png_prefix: str) -> None:
+    rows = []
+    for t in trials:
+        path = t.run_dir / EVAL_CSV
+        if not path.is_file():
+            continue
+        with open(path, newline="") as f:
+            for r in csv.DictReader(f):
+                rows.append({"env": t.env, "variant": t.variant, "seed": t.seed,
+                             "steps": int(r["step"]), "eval_return": float(r["eval_return_mean"]),
+                             "eval_return_std": float(r["eval_return_std"])})
+    write_csv(csv_path, ["env", "variant", "seed", "steps", "eval_return", "eval_return_std"],
+              rows, lineterminator="\n")
+    plot_fig6(csv_path, png_prefix)
+
+
+def plot_fig6(csv_path: Path, png_prefix: str) -> list[str]:
+    """One PNG per task from a Fig. 6 CSV: mean +- std over seeds per variant, reference line.
+
+    Returns the PNG paths written.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    with open(csv_path, newline="") as f:
+        rows = [{"env": r["env"], "variant": r["variant"], "seed": int(r["seed"]),
+                 "steps": int(r["steps"]), "eval_return": float(r["eval_return"])}
+                for r in csv.DictReader(f)]
+    labels = {"0": "alpha = 0 (DDPG)", "0.1": "alpha = 0.1", "decay": "alpha: exp. decay"}
+    written = []
+    for env_id in dict.fromkeys(r["env"] for r in rows):
+        env_rows = [r for r in rows if r["env"] == env_id]
+        fig, ax = plt.subplots(figsize=(6, 3.5))
+        for variant in dict.fromkeys(r["variant"] for r in env_rows):
+            vr = [r for r in env_rows if r["variant"] == variant]
+            if not vr:
+                continue
+            steps = sorted({r["steps"] for r in vr})
+            per_step = [[r["eval_return"] for r in vr if r["steps"] == s] for s in steps]
+            mean = np.array([np.mean(v) for v in per_step])
+            std = np.array([np.std(v) for v in per_step])
+            n_seeds = len({r["seed"] for r in vr})
+            ax.plot(steps, mean, label=f"{labels.get(variant, variant)} ({n_seeds} seeds)")
+            ax.fill_between(steps, mean - std, mean + std, alpha=0.2)
+        ref_mean = reference_mean_return(env_id)
+        if ref_mean is not None:
+            ax.axhline(ref_mean, color="black", lw=2, label="reference actor")
+        ax.set_title(env_id)
+        ax.set_xlabel("environment steps")
+        ax.set_ylabel("evaluation return")
+        ax.legend(loc="best", fontsize=8)
+        fig.tight_layout()
+        fig.savefig(f"{png_prefix}_{env_id}.png", dpi=100)
+        plt.close(fig)
+        written.append(f"{png_prefix}_{env_id}.png")
+    return written
+
+
+
+
+def plot_eval(path: Path, rows: list[dict[str, Any]], title: str, ref_mean: float | None) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    steps = np.array([r["step"] for r in rows], dtype=float)
+    mean = np.array([r["eval_return_mean"] for r in rows], dtype=float)
+    std = np.array([r["eval_return_std"] for r in rows], dtype=float)
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    ax.plot(steps, mean, label="DDPG actor (eval mean)")
+    ax.fill_between(steps, mean - std, mean + std, alpha=0.25)
+    if ref_mean is not None:
+        ax.axhline(ref_mean, color="black", lw=2, label="reference actor")
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel("episode return")
+    ax.set_title(title)
+    ax.legend(loc="best")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
