@@ -11,17 +11,9 @@ import torch
 
 from regq_agent import greedy
 from regq_agent.checkpoint import CheckpointError
-from regq_agent.config import PRESETS
 from regq_agent.greedy import CHECKPOINT, previous_index, train
 from regq_agent.run import main
-
-TINY = PRESETS["smoke"].replace(
-    image_size=32, feature_input_size=32, feature_dim=16, n_bot_episodes=1, dataset_size=48,
-    dataset_episode_steps=30, finetune_epochs=1, finetune_batch_size=8, pretrain_steps=5,
-    epochs=2, n_testing_episodes=2, l_testing_episodes=15, n_gd_update_critic=4,
-    n_gd_update_actor=4, batch_size=8, replay_capacity=400, actor_hidden=(16,),
-    critic_hidden=(16,), torch_threads=1,
-)
+from tests.conftest import TINY
 
 
 def read_metrics(run):
@@ -73,7 +65,10 @@ def test_killed_run_resumes_to_the_same_results(tmp_path, monkeypatch):
     train(TINY, broken, resume=True)
     a, b = read_metrics(full), read_metrics(broken)
     assert [r["epoch"] for r in a] == [r["epoch"] for r in b]
-    assert len(a) == len(b)
+    # the resumed run is the same run: every test episode's return, to the last digit
+    assert [r["total_reward"] for r in a] == [r["total_reward"] for r in b]
+    with (full / "diagnostics.csv").open() as f, (broken / "diagnostics.csv").open() as g:
+        assert f.read() == g.read()
 
 
 def test_corrupt_checkpoint_and_changed_config_are_refused(tmp_path):

@@ -15,6 +15,7 @@ from regq_agent.config import PRESETS
 from regq_agent.diagnostics import CURVE_ACTIONS, DIAGNOSTIC_COLUMNS, TRAINING_COLUMNS
 from regq_agent.losses import boundary_actions, boundary_loss, critic_td_loss, td_target
 from regq_agent.networks import Actor, Critic
+from tests.conftest import TINY
 
 F, D = 6, 1
 CFG = PRESETS["smoke"].replace(feature_dim=F, batch_size=16, n_gd_update_critic=1,
@@ -138,13 +139,6 @@ def test_critic_layer_norm_adds_layer_norms():
     assert count == 2 and not any(isinstance(m, torch.nn.LayerNorm) for m in plain.modules())
 
 
-TINY = PRESETS["smoke"].replace(
-    image_size=32, feature_input_size=32, feature_dim=16, n_bot_episodes=1, dataset_size=48,
-    dataset_episode_steps=30, finetune_epochs=1, finetune_batch_size=8, pretrain_steps=5,
-    epochs=2, n_testing_episodes=2, l_testing_episodes=15, n_gd_update_critic=4,
-    n_gd_update_actor=4, batch_size=8, replay_capacity=400, actor_hidden=(16,),
-    critic_hidden=(16,), torch_threads=1,
-)
 
 
 def test_exploration_episodes_and_critic_warmup_feed_the_replay_and_the_critic(tmp_path):

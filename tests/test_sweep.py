@@ -16,7 +16,7 @@ from regq_agent.sweep import (
     sweep,
     trial_dir,
 )
-from tests.test_greedy import TINY
+from tests.conftest import TINY
 
 
 def test_sweep_shares_pretraining_and_skips_finished_trials(tmp_path):
