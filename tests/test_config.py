@@ -39,14 +39,18 @@ def test_paper_preset_is_table_one():
 
 
 def test_presets_named_and_recorded():
-    assert set(PRESETS) == {"paper", "cpu", "smoke"}
+    assert set(PRESETS) == {"paper", "cpu", "cpu_paper", "smoke"}
     for name, cfg in PRESETS.items():
         assert cfg.preset == name
-    # the cpu preset keeps the paper's networks and constants, only counts are scaled
-    cpu, paper = PRESETS["cpu"], PRESETS["paper"]
+    # cpu_paper keeps the paper's networks and constants, only counts are scaled
+    cpu, paper = PRESETS["cpu_paper"], PRESETS["paper"]
     for name in ("actor_hidden", "critic_hidden", "gamma", "actor_lr", "critic_lr", "alpha"):
         assert getattr(cpu, name) == getattr(paper, name), name
     assert cpu.n_gd_update_critic < paper.n_gd_update_critic
+    # cpu is cpu_paper with the labelled deviations of its RL stage, nothing else
+    diff = {k for k, v in PRESETS["cpu"].to_dict().items() if v != cpu.to_dict()[k]}
+    assert diff == {"preset", "alpha", "rho_form", "boundary_weight", "actor_dataset_share",
+                    "actor_lr"}
 
 
 def test_every_field_has_help():

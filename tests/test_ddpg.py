@@ -160,6 +160,7 @@ def test_export_writes_a_loadable_reference(tmp_path: Path) -> None:
     assert "--alpha 0" in meta["trained_by"]["command"]
 
 
+@pytest.mark.slow
 def test_fig6_tiny_run_is_resumable(tmp_path: Path) -> None:
     argv = ["--envs", "InvertedDoublePendulum-v5", "--variants", "0", "decay", "--seeds", "0",
             "--steps", "200", "--eval-every", "100", "--eval-episodes", "1",

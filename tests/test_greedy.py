@@ -42,6 +42,7 @@ def test_tiny_pipeline_writes_every_result(tmp_path):
     assert json.loads((run / "config.json").read_text())["epochs"] == 2
 
 
+@pytest.mark.slow
 def test_killed_run_resumes_to_the_same_results(tmp_path, monkeypatch):
     full = tmp_path / "full"
     train(TINY, full)
@@ -71,6 +72,7 @@ def test_killed_run_resumes_to_the_same_results(tmp_path, monkeypatch):
         assert f.read() == g.read()
 
 
+@pytest.mark.slow
 def test_corrupt_checkpoint_and_changed_config_are_refused(tmp_path):
     run = tmp_path / "run"
     train(TINY.replace(epochs=1), run)
@@ -81,6 +83,7 @@ def test_corrupt_checkpoint_and_changed_config_are_refused(tmp_path):
         train(TINY, run, resume=True)
 
 
+@pytest.mark.slow
 def test_init_from_shares_the_pretrained_actor(tmp_path):
     base = tmp_path / "base"
     train(TINY.replace(stop_after_pretrain=True), base)
@@ -149,6 +152,7 @@ def test_dataset_transitions_enter_the_replay_in_order():
         greedy.add_dataset_to_replay(buf, feats, {"is_first": is_first, "labels": data["labels"]})
 
 
+@pytest.mark.slow
 def test_dataset_in_replay_run(tmp_path):
     cfg = TINY.replace(dataset_in_replay=True, epochs=1)
     data = greedy.collect_dataset(cfg)

@@ -214,6 +214,7 @@ def test_lap_is_not_counted_by_reversing_over_the_line():
     assert info["lap"] == 0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("control", ["steer", "steer_pedals"])
 def test_random_steps_never_leave_the_world(control):
     env = RegQRacing(control=control)

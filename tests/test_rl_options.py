@@ -141,6 +141,7 @@ def test_critic_layer_norm_adds_layer_norms():
 
 
 
+@pytest.mark.slow
 def test_exploration_episodes_and_critic_warmup_feed_the_replay_and_the_critic(tmp_path):
     cfg = TINY.replace(explore_episodes=1, critic_warmup_steps=3, epochs=1)
     greedy.train(cfg, tmp_path / "run")

@@ -19,6 +19,7 @@ from regq_agent.sweep import (
 from tests.conftest import TINY
 
 
+@pytest.mark.slow
 def test_sweep_shares_pretraining_and_skips_finished_trials(tmp_path):
     base = TINY.replace(epochs=1)
     rows = sweep(base, [0.25, 0.0], [0], tmp_path)
@@ -73,6 +74,7 @@ def test_best_alpha_ignores_the_shared_epoch_0():
     assert [r["alpha"] for r in sorted(rows, key=best_alpha_key)] == [0.25, 100.0, 0.0]
 
 
+@pytest.mark.slow
 def test_sample_efficiency_counts_samples_and_pools_methods(tmp_path):
     base = TINY.replace(epochs=1)
     out = tmp_path / "sweep"
@@ -100,6 +102,7 @@ def test_sample_efficiency_counts_samples_and_pools_methods(tmp_path):
             for r in sac_rows] == [(20, 2, 20.0, "3"), (40, 1, 2.0, "3")]
 
 
+@pytest.mark.slow
 def test_ablation_reports_each_seeds_gain_over_its_own_pretrained_actor(tmp_path):
     from regq_agent.sweep import ABLATION_COLUMNS, ablate
 
