@@ -25,6 +25,7 @@ import time
 import gymnasium as gym
 import numpy as np
 import torch
+from common import Recorder  # benchmarks/common.py (the script's folder is on sys.path)
 
 
 def bench_regq(steps: int, every: int, updates: int, seed: int) -> float:
@@ -64,6 +65,7 @@ def main() -> None:
     p.add_argument("--seed", type=int, default=0)
     a = p.parse_args()
     torch.set_num_threads(1)
+    rec = Recorder("ddpg" if (a.every, a.updates) == (100, 50) else f"ddpg_every{a.every}")
     print(f"HalfCheetah-v5, {a.steps} env steps, {a.updates} updates every {a.every} steps, "
           f"batch 64, 64-64 MLPs, torch {torch.__version__}, {platform.processor() or 'cpu'}")
     regq = bench_regq(a.steps, a.every, a.updates, a.seed)
@@ -71,6 +73,10 @@ def main() -> None:
     sb3 = bench_sb3(a.steps, a.every, a.updates, a.seed)
     print(f"SB3 DDPG             : {sb3:8.0f} env steps/s")
     print(f"ratio regq / SB3     : {regq / sb3:8.2f}x")
+    rec.figures.update({"regq DDPG env steps/s": regq, "SB3 DDPG env steps/s": sb3,
+                        "ratio regq / SB3": regq / sb3, "steps": a.steps, "every": a.every,
+                        "updates": a.updates})
+    rec.save()
 
 
 if __name__ == "__main__":

@@ -11,12 +11,11 @@ time of ours, and the bot's steps/s (reference action fed back). CarRacing-v3 ne
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import time
 
 import gymnasium as gym
 import numpy as np
+from common import Recorder  # benchmarks/common.py (the script's folder is on sys.path)
 
 import regq_envs  # noqa: F401
 
@@ -47,8 +46,7 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=20_000)
     parser.add_argument("--peer-steps", type=int, default=2_000)
     args = parser.parse_args()
-    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
-          f"python {platform.python_version()}, gymnasium {gym.__version__}")
+    rec = Recorder("racing_env")
 
     ours = gym.make("RegQRacing-v0")
     ours_sps = steps_per_second(ours, args.steps)
@@ -57,17 +55,26 @@ def main() -> None:
     print(f"RegQRacing-v0 (steer, random):        {ours_sps:9.0f} steps/s")
     print(f"RegQRacing-v0 (steer_pedals, random): {ours_pedals:9.0f} steps/s")
     print(f"RegQRacing-v0 (bot drives):           {bot_sps:9.0f} steps/s")
-    print(f"RegQRacing-v0 reset:                  {reset_ms(ours):9.3f} ms")
+    ours_reset = reset_ms(ours)
+    print(f"RegQRacing-v0 reset:                  {ours_reset:9.3f} ms")
+    rec.figures.update({"RegQRacing-v0 steps/s (steer, random)": ours_sps,
+                        "RegQRacing-v0 steps/s (steer_pedals, random)": ours_pedals,
+                        "RegQRacing-v0 steps/s (bot drives)": bot_sps,
+                        "RegQRacing-v0 reset, ms": ours_reset})
     try:
         peer = gym.make("CarRacing-v3")
     except Exception as exc:  # box2d missing: report ours alone
         print(f"CarRacing-v3 unavailable ({type(exc).__name__}: {exc}); "
               "install the bench extra: pip install -e '.[bench]'")
+        rec.save()
         return
     peer_sps = steps_per_second(peer, args.peer_steps)
     print(f"CarRacing-v3 (random):                {peer_sps:9.0f} steps/s")
     print(f"CarRacing-v3 reset:                   {reset_ms(peer, 5):9.3f} ms")
     print(f"ratio RegQRacing-v0 / CarRacing-v3:   {ours_sps / peer_sps:9.1f}x")
+    rec.figures.update({"CarRacing-v3 steps/s (random)": peer_sps,
+                        "ratio RegQRacing-v0 / CarRacing-v3": ours_sps / peer_sps})
+    rec.save()
     np.testing.assert_array_equal(ours.observation_space.shape, peer.observation_space.shape)
 
 

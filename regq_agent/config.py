@@ -367,7 +367,11 @@ def to_dict(config: RacingConfig) -> dict[str, Any]:
 
 
 def from_dict(data: dict[str, Any], cls: type[RacingConfig] = RacingConfig) -> RacingConfig:
-    """Inverse of :func:`to_dict`; unknown keys raise ``ValueError``, missing keys get defaults."""
+    """Inverse of :func:`to_dict`; unknown keys raise ``ValueError``, missing keys get defaults.
+
+    A run's ``config.json`` also holds its provenance under ``"run"``, which is skipped.
+    """
+    data = {k: v for k, v in data.items() if k != "run"}
     names = {f.name for f in dataclasses.fields(cls)}
     unknown = sorted(set(data) - names)
     if unknown:

@@ -80,7 +80,6 @@ from regq_agent.ddpg_env import (
     RunningMeanStd,
     actor_snapshot,
     base_id,
-    code_version,
     evaluate_policy,
     make_env,
     reference_mean_return,
@@ -95,6 +94,7 @@ from regq_agent.losses import (
     td_target,
 )
 from regq_agent.networks import MLPActor, MLPCritic
+from regq_agent.provenance import run_record
 from regq_envs.atomic import write_csv, write_json
 
 __all__ = [
@@ -446,9 +446,7 @@ def train(cfg: DDPGConfig, command: str | None = None) -> dict[str, Any]:
         eval_rows, train_returns, wall_before = ck["eval_rows"], ck["train_returns"], ck["wall_s"]
     sync_normaliser()
     config_json = {**dataclasses.asdict(cfg), "reference_resolved": reference,
-                   "command": command or shlex.join([sys.executable, *sys.argv]),
-                   "obs_dim": obs_dim, "act_dim": act_dim, "torch": torch.__version__,
-                   "gymnasium": gym.__version__, "code_version": code_version()}
+                   **run_record(command), "obs_dim": obs_dim, "act_dim": act_dim}
     write_json(out / "config.json", config_json)
     writer = None
     if cfg.tensorboard:

@@ -3,7 +3,6 @@ normaliser, the actor as a numpy policy and its evaluation through the rollout h
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -38,22 +37,6 @@ def make_env(env_id: str, reference: str | None) -> gym.Env[Any, Any]:
     if isinstance(env.observation_space, gym.spaces.Dict):
         env = gym.wrappers.FlattenObservation(env)
     return env
-
-
-def code_version() -> str | None:
-    """``git describe``-like id of the regq source tree (``+dirty`` if edited), if in a checkout."""
-    import subprocess
-
-    root = Path(__file__).resolve().parent.parent
-    try:
-        head = subprocess.run(["git", "-C", str(root), "rev-parse", "--short", "HEAD"],
-                              capture_output=True, text=True, timeout=5, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--",
-                                "regq_agent", "regq_envs"], capture_output=True, text=True,
-                               timeout=5, check=True).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return head + ("+dirty" if dirty else "")
 
 
 def reference_mean_return(reference: str | None) -> float | None:

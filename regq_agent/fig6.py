@@ -19,6 +19,7 @@ import numpy as np
 
 from regq_agent.cli import Parser
 from regq_agent.ddpg_env import reference_mean_return
+from regq_agent.trials import run_trials
 from regq_envs.atomic import write_csv
 
 EVAL_CSV = "eval.csv"  # what each DDPG run folder holds (regq_agent.ddpg writes it)
@@ -68,6 +69,8 @@ def fig6_main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--csv", default="results/mujoco_fig6.csv", help="aggregated results")
     p.add_argument("--png-prefix", default="results/mujoco_fig6", help="PNG per task prefix")
     p.add_argument("--jobs", type=int, default=2, help="trials run in parallel (1 thread each)")
+    p.add_argument("--ray", default=None, metavar="ADDRESS",
+                   help="run trials as Ray tasks on this cluster ('auto', an address, 'local')")
     p.add_argument("--no-run", action="store_true", help="only aggregate existing trials")
     p.add_argument("--extra", default="", help="extra DDPG flags for every trial, one string")
     a = p.parse_args(argv)
@@ -84,21 +87,9 @@ def fig6_main(argv: Sequence[str] | None = None) -> int:
                 trials.append(_Trial(env_id, variant, seed, run_dir, targv))
     todo = [t for t in trials if not _trial_finished(t.run_dir, a.steps)]
     if not a.no_run and todo:
-        from tqdm import tqdm
-
         print(f"fig6: {len(trials) - len(todo)} of {len(trials)} trials done, running "
               f"{len(todo)} ({a.jobs} at a time)", flush=True)
-        if a.jobs == 1:
-            for t in tqdm(todo, desc="fig6 trials"):
-                _run_trial(t)
-        else:
-            import multiprocessing as mp
-            from concurrent.futures import ProcessPoolExecutor, as_completed
-
-            with ProcessPoolExecutor(a.jobs, mp_context=mp.get_context("spawn")) as pool:
-                futures = [pool.submit(_run_trial, t) for t in todo]
-                for fut in tqdm(as_completed(futures), total=len(futures), desc="fig6 trials"):
-                    fut.result()
+        run_trials(_run_trial, [(t,) for t in todo], a.jobs, a.ray, desc="fig6 trials")
     _aggregate_fig6(trials, Path(a.csv), a.png_prefix)
     return 0
 

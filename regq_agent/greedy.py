@@ -51,6 +51,7 @@ from regq_agent.losses import (
     td_target,
 )
 from regq_agent.networks import Actor, Critic
+from regq_agent.provenance import run_record
 from regq_agent.racing_data import (
     LabelledDataset,
     LockstepActor,
@@ -367,7 +368,7 @@ def train(cfg: RacingConfig, out: Path, resume: bool = False,
     if (out / CHECKPOINT).exists() and not resume:
         raise FileExistsError(f"{out} already holds a run; pass --resume to continue it, or "
                               f"choose another --out")
-    write_json(out / "config.json", to_dict(cfg))
+    write_json(out / "config.json", {**to_dict(cfg), "run": run_record()})
     run = Run(cfg, out)
     if resume and (out / CHECKPOINT).exists():
         run.restore(out / CHECKPOINT, same_run=True)
@@ -389,7 +390,10 @@ def train(cfg: RacingConfig, out: Path, resume: bool = False,
         summary = run.publish()
         tqdm.write(f"epoch {epoch}: mean test reward {mean:.0f} "
                    f"({100 * mean / summary['bot_mean_return']:.1f}% of the bot)")
-    return run.publish()
+    summary = run.publish()
+    write_json(out / "done.json", {"epochs_tested": summary["epochs_tested"],
+                                   "samples": summary["samples"]})
+    return summary
 
 
 def stage_supervised(run: Run) -> LabelledDataset | None:

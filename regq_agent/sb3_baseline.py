@@ -30,6 +30,7 @@ import numpy as np
 
 import regq_envs  # noqa: F401
 from regq_agent.cli import Parser
+from regq_agent.provenance import run_record
 from regq_envs.atomic import atomic_write, write_csv, write_json
 from regq_envs.rollout import reference_policy, run_episode, run_episodes
 
@@ -79,7 +80,7 @@ def main(argv: list[str] | None = None) -> int:
     if model_file.exists() and not args.resume:
         raise SystemExit(f"{out} already holds a run; pass --resume or another --out")
     out.mkdir(parents=True, exist_ok=True)
-    write_json(out / "config.json", vars(args))
+    write_json(out / "config.json", {**vars(args), "run": run_record()})
 
     def make() -> gym.Env:
         return gym.make("RegQRacing-v0", track=args.track, max_episode_steps=args.episode_steps)
@@ -115,4 +116,5 @@ def main(argv: list[str] | None = None) -> int:
         write_csv(csv_file, EVAL_COLUMNS, rows)
         print(f"{model.num_timesteps} samples: mean test reward {np.mean(totals):.0f} "
               f"({100 * np.mean(totals) / bot_mean:.1f}% of the bot)", flush=True)
+    write_json(out / "done.json", {"samples": model.num_timesteps})
     return 0

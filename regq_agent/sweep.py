@@ -17,7 +17,6 @@ import csv
 import json
 import os
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +25,7 @@ import numpy as np
 from regq_agent.cli import Parser, UsageError
 from regq_agent.config import PRESETS, RacingConfig, add_config_arguments, config_from_args
 from regq_agent.greedy import CHECKPOINT, EpisodeResult, read_metrics
+from regq_agent.trials import run_trials
 from regq_envs.atomic import write_csv, write_json
 
 DEFAULT_ALPHAS = (100.0, 0.25, 0.1, 0.05, 0.01, 0.0)
@@ -120,19 +120,8 @@ def run_trial(cfg: RacingConfig, out: Path, name: str | None = None) -> str:
 
 def _map(fn: Callable[..., str], jobs: Sequence[tuple[Any, ...]], workers: int,
          ray_address: str | None) -> list[str]:
-    if ray_address is not None:
-        try:
-            import ray
-        except ImportError as exc:
-            raise SystemExit("--ray needs the ray extra: pip install -e '.[ray]'") from exc
-        if not ray.is_initialized():
-            ray.init(address=None if ray_address == "local" else ray_address)
-        remote = ray.remote(num_cpus=jobs[0][0].torch_threads)(fn) if jobs else None
-        return ray.get([remote.remote(*job) for job in jobs]) if remote else []
-    if workers <= 1:
-        return [fn(*job) for job in jobs]
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        return list(pool.map(fn, *zip(*jobs, strict=True)))
+    threads = jobs[0][0].torch_threads if jobs else 1
+    return run_trials(fn, jobs, workers, ray_address, threads_per_trial=threads)
 
 
 def run_pretraining(base: RacingConfig, seeds: Sequence[int], out: Path, workers: int,

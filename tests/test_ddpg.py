@@ -43,7 +43,7 @@ def test_cli_smoke_run_writes_every_output(tmp_path: Path) -> None:
                  "--no-progress"]) == 0
     cfg = json.loads((out / "config.json").read_text())
     assert cfg["alpha"] == "0.1" and cfg["reference_resolved"] == "HalfCheetah-v5"
-    assert "regq_agent.ddpg" in cfg["command"]
+    assert "regq_agent.ddpg" in cfg["command"] and "regq_version" in cfg
     rows = _rows(out)
     assert [int(r["step"]) for r in rows] == [0, 150, 300]
     assert all(np.isfinite(float(r["eval_return_mean"])) for r in rows)

@@ -39,7 +39,11 @@ def test_tiny_pipeline_writes_every_result(tmp_path):
     assert saved["max_R"] == pytest.approx(best)
     assert saved["pct_max_R"] == pytest.approx(100 * best / saved["bot_max_return"])
     assert saved["samples"] == 3 * 2 * 15
-    assert json.loads((run / "config.json").read_text())["epochs"] == 2
+    saved_cfg = json.loads((run / "config.json").read_text())
+    assert saved_cfg["epochs"] == 2
+    # the run-folder contract: provenance in config.json, a done marker at the end
+    assert {"command", "regq_version", "code_version", "torch"} <= set(saved_cfg["run"])
+    assert json.loads((run / "done.json").read_text())["epochs_tested"] == 3
 
 
 @pytest.mark.slow

@@ -65,6 +65,8 @@ def test_sb3_sac_baseline_runs_and_resumes(tmp_path):
     assert main([*args[:2], "60", *args[3:], "--resume"]) == 0
     with (out / "eval.csv").open() as f:
         assert [int(r["samples"]) for r in csv.DictReader(f)] == [20, 40, 60]
+    assert json.loads((out / "done.json").read_text())["samples"] == 60
+    assert "command" in json.loads((out / "config.json").read_text())["run"]
 
 
 def test_best_alpha_ignores_the_shared_epoch_0():

@@ -1,0 +1,48 @@
+"""Where a run came from: the command line, the package version and the git commit, recorded in
+every run folder's ``config.json`` (racing, MuJoCo and SAC runs alike)."""
+
+from __future__ import annotations
+
+import platform
+import shlex
+import sys
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+__all__ = ["code_version", "run_record"]
+
+
+def code_version() -> str | None:
+    """``git describe``-like id of the regq source tree (``+dirty`` if edited), if in a checkout."""
+    import subprocess
+
+    root = Path(__file__).resolve().parent.parent
+    try:
+        head = subprocess.run(["git", "-C", str(root), "rev-parse", "--short", "HEAD"],
+                              capture_output=True, text=True, timeout=5, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--",
+                                "regq_agent", "regq_envs"], capture_output=True, text=True,
+                               timeout=5, check=True).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return head + ("+dirty" if dirty else "")
+
+
+def run_record(command: str | None = None) -> dict[str, Any]:
+    """``{"command", "regq_version", "code_version", "python", "torch", "gymnasium"}``.
+
+    Args:
+        command: the command line to record (default: this process's ``sys.argv``).
+    """
+    import gymnasium
+    import torch
+
+    try:
+        version: str | None = metadata.version("regq")
+    except metadata.PackageNotFoundError:
+        version = None
+    return {"command": command or shlex.join([Path(sys.executable).name, *sys.argv]),
+            "regq_version": version, "code_version": code_version(),
+            "python": platform.python_version(), "torch": torch.__version__,
+            "gymnasium": gymnasium.__version__}
