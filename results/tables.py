@@ -92,7 +92,9 @@ PROBE_FIELDS = {"steer_range": 0.25, "dataset_size": None, "dataset_steer_noise"
 
 
 def _cell(value: object) -> str:
-    return str(value).lower() if isinstance(value, bool) else f"{value:g}"
+    if isinstance(value, bool):
+        return str(value).lower()
+    return value if isinstance(value, str) else f"{value:g}"
 
 
 def probes_table(folder: Path) -> str:
