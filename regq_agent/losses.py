@@ -55,6 +55,15 @@ def _check_same_shape(name_a: str, a: Tensor, name_b: str, b: Tensor) -> None:
         )
 
 
+def _check_actions(name_a: str, a: Tensor, name_b: str, b: Tensor, eps: float | None = None
+                   ) -> None:
+    _check_ndim(name_a, a, 2, "(B, d)")
+    _check_ndim(name_b, b, 2, "(B, d)")
+    _check_same_shape(name_a, a, name_b, b)
+    if eps is not None and eps <= 0:
+        raise ValueError(f"eps must be > 0, got {eps}")
+
+
 def supervised_loss(pred: Tensor, target: Tensor, eps: float = 1e-2) -> Tensor:
     """Supervised loss, eq. (7): relative L1 error against the reference control.
 
@@ -71,13 +80,8 @@ def supervised_loss(pred: Tensor, target: Tensor, eps: float = 1e-2) -> Tensor:
     Returns:
         Scalar tensor.
     """
-    _check_ndim("pred", pred, 2, "(B, d)")
-    _check_ndim("target", target, 2, "(B, d)")
-    _check_same_shape("pred", pred, "target", target)
-    if eps <= 0:
-        raise ValueError(f"eps must be > 0, got {eps}")
-    target = target.detach()
-    return ((pred - target).abs() / (target.abs() + eps)).sum(dim=1).mean()
+    _check_actions("pred", pred, "target", target, eps)
+    return _relative_l1(pred, target, eps).mean()
 
 
 def rho(pi: Tensor, ref: Tensor, eps: float = 1e-4) -> Tensor:
@@ -91,11 +95,7 @@ def rho(pi: Tensor, ref: Tensor, eps: float = 1e-4) -> Tensor:
     Returns:
         Tensor of shape ``(B,)``, differentiable with respect to ``pi`` only.
     """
-    _check_ndim("pi", pi, 2, "(B, d)")
-    _check_ndim("ref", ref, 2, "(B, d)")
-    _check_same_shape("pi", pi, "ref", ref)
-    if eps <= 0:
-        raise ValueError(f"eps must be > 0, got {eps}")
+    _check_actions("pi", pi, "ref", ref, eps)
     ref = ref.detach()
     return (pi - ref).pow(2).sum(dim=1) / (ref.pow(2).sum(dim=1) + eps)
 
@@ -114,11 +114,11 @@ def relative_l1(pi: Tensor, ref: Tensor, eps: float = 1e-2) -> Tensor:
     Returns:
         Tensor of shape ``(B,)``.
     """
-    _check_ndim("pi", pi, 2, "(B, d)")
-    _check_ndim("ref", ref, 2, "(B, d)")
-    _check_same_shape("pi", pi, "ref", ref)
-    if eps <= 0:
-        raise ValueError(f"eps must be > 0, got {eps}")
+    _check_actions("pi", pi, "ref", ref, eps)
+    return _relative_l1(pi, ref, eps)
+
+
+def _relative_l1(pi: Tensor, ref: Tensor, eps: float) -> Tensor:
     ref = ref.detach()
     return ((pi - ref).abs() / (ref.abs() + eps)).sum(dim=1)
 
@@ -133,9 +133,7 @@ def l2_distance(pi: Tensor, ref: Tensor) -> Tensor:
     Returns:
         Tensor of shape ``(B,)``.
     """
-    _check_ndim("pi", pi, 2, "(B, d)")
-    _check_ndim("ref", ref, 2, "(B, d)")
-    _check_same_shape("pi", pi, "ref", ref)
+    _check_actions("pi", pi, "ref", ref)
     return (pi - ref.detach()).pow(2).sum(dim=1)
 
 
