@@ -81,7 +81,11 @@ def test_same_seed_same_run(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize("noise", ["normal_0.1", "ou_0.2", "none"])
 def test_action_noise_options_run(tmp_path: Path, noise: str) -> None:
-    assert main(_args(tmp_path / noise, "--alpha", "0", "--steps", "200", "--noise", noise)) == 0
+    out = tmp_path / noise
+    assert main(_args(out, "--alpha", "0", "--steps", "200", "--noise", noise)) == 0
+    assert json.loads((out / "config.json").read_text())["noise"] == noise
+    rows = _rows(out)
+    assert int(rows[-1]["step"]) == 200 and np.isfinite(float(rows[-1]["losses/critic"]))
 
 
 def test_alpha_schedules() -> None:
