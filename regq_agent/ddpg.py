@@ -615,6 +615,12 @@ def train(cfg: DDPGConfig, command: str | None = None) -> dict[str, Any]:
     plot_eval(out / "eval.png", eval_rows, f"{base_id(cfg.env)}  alpha={cfg.alpha}  "
                f"seed={cfg.seed}", reference_mean_return(reference))
     sps = (step - steps_at_start) / max(time.perf_counter() - time_at_start - eval_seconds, 1e-9)
+    best = max(eval_rows, key=lambda r: r["eval_return_mean"])
+    write_json(out / "summary.json",
+               {"env": cfg.env, "alpha": cfg.alpha, "seed": cfg.seed, "steps": step,
+                "final_eval_return_mean": eval_rows[-1]["eval_return_mean"],
+                "best_eval_return_mean": best["eval_return_mean"], "best_eval_step": best["step"],
+                "reference_mean_return": reference_mean_return(reference)})
     write_json(out / "done.json",
                {"step": step, "final_eval_return_mean": eval_rows[-1]["eval_return_mean"],
                 "steps_per_second_this_session": round(sps, 1)})

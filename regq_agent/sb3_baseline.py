@@ -116,5 +116,9 @@ def main(argv: list[str] | None = None) -> int:
         write_csv(csv_file, EVAL_COLUMNS, rows)
         print(f"{model.num_timesteps} samples: mean test reward {np.mean(totals):.0f} "
               f"({100 * np.mean(totals) / bot_mean:.1f}% of the bot)", flush=True)
+    last = [float(r["pct_of_bot"]) for r in rows if int(r["samples"]) == model.num_timesteps]
+    write_json(out / "summary.json", {"seed": args.seed, "samples": model.num_timesteps,
+                                      "bot_mean_return": bot_mean,
+                                      "final_mean_pct_of_bot": float(np.mean(last))})
     write_json(out / "done.json", {"samples": model.num_timesteps})
     return 0

@@ -51,6 +51,9 @@ def test_cli_smoke_run_writes_every_output(tmp_path: Path) -> None:
     assert np.isfinite(float(rows[-1]["losses/critic"]))
     assert (out / "checkpoint.pt").is_file() and (out / "eval.png").stat().st_size > 1000
     assert json.loads((out / "done.json").read_text())["step"] == 300
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["steps"] == 300 and summary["final_eval_return_mean"] == pytest.approx(
+        float(rows[-1]["eval_return_mean"]))
 
 
 def test_kill_and_resume_logs_the_same_evaluations(tmp_path: Path) -> None:

@@ -66,6 +66,7 @@ def test_sb3_sac_baseline_runs_and_resumes(tmp_path):
     with (out / "eval.csv").open() as f:
         assert [int(r["samples"]) for r in csv.DictReader(f)] == [20, 40, 60]
     assert json.loads((out / "done.json").read_text())["samples"] == 60
+    assert json.loads((out / "summary.json").read_text())["samples"] == 60
     assert "command" in json.loads((out / "config.json").read_text())["run"]
 
 
