@@ -258,10 +258,12 @@ class RunState:
         return self.stage == "epochs" or STAGES.index(self.stage) >= STAGES.index(stage)
 
     def to_dict(self) -> dict[str, Any]:
+        """The fields as a plain dict (what a checkpoint can hold)."""
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> RunState:
+        """From :meth:`to_dict` (older checkpoints' missing fields get their defaults)."""
         names = {f.name for f in fields(cls)}
         return cls(**{k: v for k, v in data.items() if k in names})
 
@@ -346,6 +348,7 @@ class Run:
         return summary
 
     def timed(self, stage: str, t0: float) -> None:
+        """Add the wall-clock since ``t0`` (``time.perf_counter``) to ``stage``'s timing."""
         self.state.timings[stage] = self.state.timings.get(stage, 0.0) + time.perf_counter() - t0
 
 

@@ -90,6 +90,7 @@ def write_results(out: Path, cfg: RacingConfig, bot: list[EpisodeResult],
 
 
 def episode_rows(rows: list[dict[str, Any]]) -> list[EpisodeResult]:
+    """Test-episode rows as a checkpoint stores them (dicts) -> :class:`EpisodeResult`."""
     return [EpisodeResult(**r) for r in rows]
 
 
