@@ -40,7 +40,13 @@ from collections.abc import Collection, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from regq_agent.cli import Parser, add_dataclass_arguments, dataclass_from_args, option
+from regq_agent.cli import (
+    Parser,
+    UsageError,
+    add_dataclass_arguments,
+    dataclass_from_args,
+    option,
+)
 
 __all__ = [
     "PRESETS",
@@ -442,3 +448,26 @@ def config_from_args(args: argparse.Namespace, base: RacingConfig | None = None)
 def parse_config(argv: Sequence[str] | None = None) -> RacingConfig:
     """Parse a command line (``sys.argv[1:]`` if ``None``) into a config."""
     return config_from_args(build_parser().parse_args(argv))
+
+
+# ------------------------------------------------------------------------------ runs
+#: config fields read only by the RL stage's options (free to differ under --init-from)
+RL_OPTIONS = ("rho_form", "weight_form", "boundary_weight", "critic_warmup_steps",
+              "actor_dataset_share", "actor_lr_warmup_steps", "rl_soft_update",
+              "explore_episodes", "explore_steer_noise", "critic_layer_norm")
+
+
+def check_compatible(cfg: RacingConfig, other: RacingConfig, source: object,
+                     same_run: bool) -> None:
+    """Refuse to resume (or initialise) from a checkpoint made with another configuration."""
+    mine, theirs = to_dict(cfg), to_dict(other)
+    free = {"epochs", "stop_after_pretrain", "torch_threads", "tensorboard"}
+    if not same_run:  # --init-from: fields read only by the epochs (stage 5) may differ
+        free |= {"preset", "alpha", "rho_eps", "boundary_augmentation", "n_gd_update_critic",
+                 "n_gd_update_actor", "actor_lr", "critic_lr", "gamma", "reward_scale",
+                 "replay_capacity", "critic_hidden", "n_testing_episodes",
+                 "dataset_in_replay", *RL_OPTIONS}
+    diff = sorted(k for k in mine if k not in free and mine[k] != theirs.get(k))
+    if diff:
+        raise UsageError(f"checkpoint {source} was made with another configuration "
+                         f"(differs in {', '.join(diff)})")

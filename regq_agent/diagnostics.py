@@ -171,3 +171,18 @@ def plot_q_curves(path: Path, rows: Sequence[Mapping[str, Any]], title: str = ""
     if title:
         fig.suptitle(title, fontsize=9)
     _save(fig, path)
+
+
+def log_tensorboard(out: Path, epoch: int, row: dict[str, Any], mean_reward: float) -> None:
+    """Append one epoch's diagnostics (``diagnostics/<column>``) and its mean test reward
+    (``charts/epoch_mean_reward``) to the TensorBoard log in ``<out>/tb``."""
+    try:
+        from torch.utils.tensorboard import SummaryWriter
+    except ImportError as exc:  # tensorboard is an optional extra
+        raise SystemExit("--tensorboard needs the tensorboard extra: "
+                         "pip install -e '.[tensorboard]'") from exc
+    with SummaryWriter(str(out / "tb")) as writer:
+        writer.add_scalar("charts/epoch_mean_reward", mean_reward, epoch)
+        for k, v in row.items():
+            if k != "epoch" and isinstance(v, float) and math.isfinite(v):
+                writer.add_scalar(f"diagnostics/{k}", v, epoch)

@@ -38,7 +38,7 @@ from regq_agent import diagnostics as diag
 from regq_agent.buffer import FeatureBatch, FeatureReplayBuffer
 from regq_agent.checkpoint import load_checkpoint, save_checkpoint
 from regq_agent.cli import UsageError
-from regq_agent.config import RacingConfig, from_dict, to_dict
+from regq_agent.config import RacingConfig, check_compatible, from_dict, to_dict
 from regq_agent.features import FeatureNet
 from regq_agent.losses import (
     boundary_actions,
@@ -83,10 +83,6 @@ __all__ = [  # the data and results helpers live in racing_data / racing_results
     "steering_noise", "summarise", "train", "update_actor", "update_critic",
 ]
 
-#: config fields read only by the RL stage's options (free to differ under --init-from)
-RL_OPTIONS = ("rho_form", "weight_form", "boundary_weight", "critic_warmup_steps",
-              "actor_dataset_share", "actor_lr_warmup_steps", "rl_soft_update",
-              "explore_episodes", "explore_steer_noise", "critic_layer_norm")
 STAGES = ("start", "baseline", "dataset", "features", "pretrain")
 CHECKPOINT = "checkpoint.pt"
 PRETRAINED = "pretrained.pt"  # the checkpoint as it was right after actor pretraining
@@ -501,7 +497,7 @@ def run_epoch(run: Run, envs: list[gym.Env], dataset: LabelledDataset, epoch: in
     st.q_curves += [{"epoch": epoch, **r} for r in
                     diag.q_curves(run.critic, run.acting, st.probe_states)]
     if cfg.tensorboard:
-        _log_tensorboard(run.out, epoch, row, entry["mean_reward"])
+        diag.log_tensorboard(run.out, epoch, row, entry["mean_reward"])
     run.timed("epochs", t0)
     st.explore_samples = sum(r["explore_steps"] for r in st.rounds.values())
     st.epoch = epoch + 1
@@ -522,36 +518,8 @@ def dataset_features(cfg: RacingConfig, net: FeatureNet, out: Path,
     return dataset
 
 
-def _log_tensorboard(out: Path, epoch: int, row: dict[str, Any], mean_reward: float) -> None:
-    try:
-        from torch.utils.tensorboard import SummaryWriter
-    except ImportError as exc:  # tensorboard is an optional extra
-        raise SystemExit("--tensorboard needs the tensorboard extra: "
-                         "pip install -e '.[tensorboard]'") from exc
-    with SummaryWriter(str(out / "tb")) as writer:
-        writer.add_scalar("charts/epoch_mean_reward", mean_reward, epoch)
-        for k, v in row.items():
-            if k != "epoch" and isinstance(v, float) and math.isfinite(v):
-                writer.add_scalar(f"diagnostics/{k}", v, epoch)
-
-
 def resolve_device(name: str) -> torch.device:
     """``"auto"``: CUDA when available, else the CPU; otherwise the named torch device."""
     if name == "auto":
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
     return torch.device(name)
-
-
-def check_compatible(cfg: RacingConfig, other: RacingConfig, source: Path, same_run: bool) -> None:
-    """Refuse to resume (or initialise) from a checkpoint made with another configuration."""
-    mine, theirs = to_dict(cfg), to_dict(other)
-    free = {"epochs", "stop_after_pretrain", "torch_threads", "tensorboard"}
-    if not same_run:  # --init-from: fields read only by the epochs (stage 5) may differ
-        free |= {"preset", "alpha", "rho_eps", "boundary_augmentation", "n_gd_update_critic",
-                 "n_gd_update_actor", "actor_lr", "critic_lr", "gamma", "reward_scale",
-                 "replay_capacity", "critic_hidden", "n_testing_episodes",
-                 "dataset_in_replay", *RL_OPTIONS}
-    diff = sorted(k for k in mine if k not in free and mine[k] != theirs.get(k))
-    if diff:
-        raise UsageError(f"checkpoint {source} was made with another configuration "
-                         f"(differs in {', '.join(diff)})")
