@@ -16,6 +16,7 @@ import time
 
 import numpy as np
 import torch
+from common import Recorder  # benchmarks/common.py (the script's folder is on sys.path)
 
 from regq_agent.buffer import FeatureReplayBuffer
 from regq_agent.config import PRESETS
@@ -51,11 +52,14 @@ def main() -> None:
         loss.backward()
         opt.step()
 
-    print(f"threads {args.threads}")
-    print(f"feature fine-tuning (batch 32): {rate(finetune, 3, 32):8.1f} images/s")
+    rec = Recorder("agent")
+    r = rate(finetune, 3, 32)
+    rec.add("feature fine-tuning, images/s (batch 32)", r)
+    print(f"feature fine-tuning (batch 32): {r:8.1f} images/s")
     net.freeze()
     for b in (1, 5, 32):
         r = rate(lambda b=b: net.features(frames[:b]), max(3, 64 // b), b)
+        rec.add(f"features, frozen, images/s (batch {b})", r)
         print(f"features, frozen, batch {b:2d}:     {r:8.1f} images/s")
 
     cfg = PRESETS["cpu"]
@@ -72,26 +76,31 @@ def main() -> None:
     bench_cfg = cfg.replace(n_gd_update_critic=n, n_gd_update_actor=n, batch_size=64)
     start = time.perf_counter()
     update_critic(bench_cfg, critic, actor, buffer, c_opt, gen)
-    print(f"critic updates (batch 64, width {args.hidden + 3}): "
-          f"{n / (time.perf_counter() - start):8.1f} /s")
+    r = n / (time.perf_counter() - start)
+    rec.add(f"critic updates/s (batch 64, width {args.hidden + 3})", r)
+    print(f"critic updates (batch 64, width {args.hidden + 3}): {r:8.1f} /s")
     start = time.perf_counter()
     update_actor(bench_cfg, actor, critic, buffer, a_opt, gen)
-    print(f"actor updates  (batch 64, width {args.hidden}): "
-          f"{n / (time.perf_counter() - start):8.1f} /s")
+    r = n / (time.perf_counter() - start)
+    rec.add(f"actor updates/s (batch 64, width {args.hidden})", r)
+    print(f"actor updates  (batch 64, width {args.hidden}): {r:8.1f} /s")
 
     ep_cfg = cfg.replace(l_testing_episodes=args.episode_steps)
     envs = [make_env(ep_cfg) for _ in range(ep_cfg.n_testing_episodes)]
     start = time.perf_counter()
     run_test_episodes(ep_cfg, envs, net, actor, buffer, epoch=0)
     steps = ep_cfg.l_testing_episodes * len(envs)
-    print(f"test episodes ({len(envs)} envs in lockstep): "
-          f"{steps / (time.perf_counter() - start):8.1f} env steps/s")
+    r = steps / (time.perf_counter() - start)
+    rec.add(f"test episodes, env steps/s ({len(envs)} envs in lockstep)", r)
+    print(f"test episodes ({len(envs)} envs in lockstep): {r:8.1f} env steps/s")
 
     print(f"feature buffer: {buffer.bytes_per_step} bytes per step; paper preset's buffer "
           f"({PRESETS['paper'].replay_capacity} steps): "
           f"{PRESETS['paper'].replay_capacity * buffer.bytes_per_step / 2**20:.0f} MiB")
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"peak RSS: {peak:.0f} MiB")
+    rec.add("peak RSS, MiB", peak)
+    rec.save()
 
 
 if __name__ == "__main__":

@@ -15,6 +15,7 @@ import time
 
 import gymnasium as gym
 import torch
+from common import Recorder  # benchmarks/common.py (the script's folder is on sys.path)
 
 import regq_envs  # noqa: F401
 
@@ -40,12 +41,15 @@ def main() -> None:
     parser.add_argument("--batch-sizes", type=int, nargs="+", default=[256, 64])
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
+    rec = Recorder("sac_update")
     results = {b: seconds_per_sample(b, args.samples) for b in args.batch_sizes}
     for b, s in results.items():
         print(f"batch {b}: {s:.3f} s per sample ({75_000 * s / 3600:.1f} h for 75,000 samples)")
     first = args.batch_sizes[0]
     for b in args.batch_sizes[1:]:
         print(f"batch {first} / batch {b}: {results[first] / results[b]:.2f}x")
+    rec.figures.update({f"SB3 SAC CnnPolicy s/sample (batch {b})": s for b, s in results.items()})
+    rec.save()
 
 
 if __name__ == "__main__":
