@@ -269,6 +269,7 @@ class LabelledDataset:
 
 
 def save_dataset(dataset: LabelledDataset, path: Path) -> None:
+    """Write the dataset's features and labels to ``path`` (``torch.save``, atomically)."""
     atomic_write(path, lambda f: torch.save(asdict(dataset), f))
 
 
