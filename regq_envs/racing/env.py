@@ -35,8 +35,9 @@ class RegQRacing(gym.Env[NDArray[Any], NDArray[np.float32]]):
     and more resistance; walls ``wall_margin_m`` outside the road stop the car. A Simplix-style
     bot (``regq_envs.racing.bot.SimplixBot``) drives a low-curvature racing line and is the
     reference actor: ``info["reference_action"]`` is what it would do in the current state.
-    This reproduces the set-up of Mukhamediev et al., "Continuous Control with a Combination of
-    Supervised and Reinforcement Learning" (SpeedDreams, Simplix bot, Lynx 220).
+    This reproduces the set-up of Kangin, D. and Pugeault, N., "Continuous Control with a
+    Combination of Supervised and Reinforcement Learning", IJCNN 2018 (SpeedDreams, Simplix bot,
+    Lynx 220).
 
     ## Action Space
     ``Box(-1, 1, (1,), float32)`` with ``control="steer"`` (default, as in the paper: the agent
