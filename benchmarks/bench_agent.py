@@ -19,11 +19,11 @@ import torch
 from common import Recorder  # benchmarks/common.py (the script's folder is on sys.path)
 
 from regq_agent.buffer import FeatureReplayBuffer
-from regq_agent.config import PRESETS
-from regq_agent.features import FeatureNet
-from regq_agent.greedy import make_env, run_test_episodes, update_actor, update_critic
 from regq_agent.losses import supervised_loss
 from regq_agent.networks import Actor, Critic
+from regq_agent.racing.config import PRESETS
+from regq_agent.racing.features import FeatureNet
+from regq_agent.racing.greedy import make_env, run_test_episodes, update_actor, update_critic
 
 
 def rate(fn, n: int, per_call: int = 1) -> float:

@@ -29,7 +29,7 @@ from common import Recorder  # benchmarks/common.py (the script's folder is on s
 
 
 def bench_regq(steps: int, every: int, updates: int, seed: int) -> float:
-    from regq_agent.ddpg import parse_config, train
+    from regq_agent.mujoco.ddpg import parse_config, train
 
     with tempfile.TemporaryDirectory() as out:
         cfg = parse_config([

@@ -3,7 +3,7 @@
     python benchmarks/bench_sac_update.py            # one torch thread, 200 timed samples
 
 SB3's default is one gradient step per sample; at batch 256 on 96x96x3 frames that decides
-whether a pixel SAC baseline fits a CPU at all (``regq_agent/sb3_baseline.py`` defaults to our
+whether a pixel SAC baseline fits a CPU at all (``regq_agent/racing/sac.py`` defaults to our
 agent's budget, one step of batch 64 per 10 samples, for this reason). Prints seconds per
 sample (env step + one update) for each batch size and the ratio between them.
 """

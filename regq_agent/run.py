@@ -22,7 +22,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from regq_agent.cli import Parser, UsageError, run_command
-from regq_agent.config import build_parser, config_from_args
+from regq_agent.racing.config import build_parser, config_from_args
 
 COMMANDS = ("racing", "evaluate", "mujoco", "sweep", "sac")
 
@@ -47,15 +47,15 @@ def _main(argv: Sequence[str] | None = None) -> int:
     if not argv or argv[0] not in (*COMMANDS, "-h", "--help"):
         argv = ["racing", *argv]
     if argv[0] == "mujoco":
-        from regq_agent.ddpg import main as ddpg_main
+        from regq_agent.mujoco.ddpg import main as ddpg_main
 
         return ddpg_main(argv[1:])
     if argv[0] == "sweep":
-        from regq_agent.sweep import main as sweep_main
+        from regq_agent.experiments.sweep import main as sweep_main
 
         return sweep_main(argv[1:])
     if argv[0] == "sac":
-        from regq_agent.sb3_baseline import main as sac_main
+        from regq_agent.racing.sac import main as sac_main
 
         return sac_main(argv[1:])
 
@@ -79,7 +79,7 @@ def _main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
 
     if args.command == "evaluate":
-        from regq_agent.evaluate import evaluate
+        from regq_agent.racing.evaluate import evaluate
 
         if not args.run.is_dir():
             raise UsageError(f"--run {args.run}: no such run folder")
@@ -87,7 +87,7 @@ def _main(argv: Sequence[str] | None = None) -> int:
         evaluate(args.run, args.track, args.episodes, args.steps, args.seed, args.video)
         return 0
 
-    from regq_agent.greedy import train
+    from regq_agent.racing.greedy import train
 
     cfg = config_from_args(args)
     out = args.out or Path("runs") / f"{cfg.preset}-alpha{cfg.alpha:g}-seed{cfg.seed}"

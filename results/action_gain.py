@@ -28,8 +28,8 @@ from pathlib import Path
 import torch
 
 from regq_agent.checkpoint import load_checkpoint
-from regq_agent.config import from_dict
 from regq_agent.networks import Actor, Critic
+from regq_agent.racing.config import from_dict
 from regq_envs.atomic import write_csv
 
 HERE = Path(__file__).resolve().parent

@@ -16,11 +16,16 @@ from pathlib import Path
 
 import numpy as np
 
-from regq_agent.ddpg_env import reference_mean_return
-from regq_agent.fig6 import plot_fig6
-from regq_agent.greedy import read_metrics
-from regq_agent.plots import plot_epochs
-from regq_agent.sweep import aggregate, aggregate_ablation, best_alpha_key, sample_efficiency
+from regq_agent.experiments.fig6 import plot_fig6
+from regq_agent.experiments.plots import plot_epochs
+from regq_agent.experiments.sweep import (
+    aggregate,
+    aggregate_ablation,
+    best_alpha_key,
+    sample_efficiency,
+)
+from regq_agent.mujoco.env import reference_mean_return
+from regq_agent.racing.greedy import read_metrics
 
 HERE = Path(__file__).resolve().parent
 VARIANTS = {"0": "alpha = 0 (DDPG)", "0.1": "alpha = 0.1", "decay": "alpha decay"}

@@ -6,7 +6,7 @@ import os
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 
-from regq_agent.config import PRESETS
+from regq_agent.racing.config import PRESETS
 
 #: The racing pipeline at its smallest: 32 px frames, 15-step episodes, 16-wide networks.
 TINY = PRESETS["smoke"].replace(

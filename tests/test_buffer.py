@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 import torch
 
-from regq_agent.buffer import FeatureReplayBuffer, TransitionBuffer
+from regq_agent.buffer import TransitionBuffer
+from regq_agent.racing.replay import FeatureReplayBuffer
 
 
 def _episode(ep, steps, f=3):

@@ -5,7 +5,7 @@ import json
 
 import pytest
 
-from regq_agent.config import (
+from regq_agent.racing.config import (
     PRESETS,
     RacingConfig,
     add_config_arguments,

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 import torch
 
-from regq_agent.ddpg import (
+from regq_agent.experiments.fig6 import fig6_main
+from regq_agent.mujoco.ddpg import (
     DDPGConfig,
     LiveActor,
     RunningMeanStd,
@@ -21,7 +22,6 @@ from regq_agent.ddpg import (
     parse_config,
     train,
 )
-from regq_agent.fig6 import fig6_main
 from regq_agent.networks import MLPActor
 from regq_envs.references import MLPReference, load_reference
 
@@ -43,7 +43,7 @@ def test_cli_smoke_run_writes_every_output(tmp_path: Path) -> None:
                  "--no-progress"]) == 0
     cfg = json.loads((out / "config.json").read_text())
     assert cfg["alpha"] == "0.1" and cfg["reference_resolved"] == "HalfCheetah-v5"
-    assert "regq_agent.ddpg" in cfg["command"] and "regq_version" in cfg
+    assert "regq_agent.mujoco" in cfg["command"] and "regq_version" in cfg
     rows = _rows(out)
     assert [int(r["step"]) for r in rows] == [0, 150, 300]
     assert all(np.isfinite(float(r["eval_return_mean"])) for r in rows)

@@ -7,8 +7,8 @@ import copy
 import pytest
 import torch
 
-from regq_agent.ddpg import AutogradDDPGUpdate
-from regq_agent.fastgrad import FastDDPGUpdate, backward, check_layers, forward, supports
+from regq_agent.mujoco.ddpg import AutogradDDPGUpdate
+from regq_agent.mujoco.fastgrad import FastDDPGUpdate, backward, check_layers, forward, supports
 from regq_agent.networks import MLPActor, MLPCritic
 
 

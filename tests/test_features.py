@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import torch
 
-from regq_agent.features import FeatureNet, GoogLeNet, WeightsError, preprocess_images
+from regq_agent.racing.features import FeatureNet, GoogLeNet, WeightsError, preprocess_images
 
 torch.set_num_threads(1)
 

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 import torch
 
-from regq_agent import greedy
 from regq_agent.checkpoint import CheckpointError
-from regq_agent.greedy import CHECKPOINT, previous_index, train
+from regq_agent.racing import greedy
+from regq_agent.racing.greedy import CHECKPOINT, previous_index, train
 from regq_agent.run import main
 from tests.conftest import TINY
 
@@ -132,7 +132,7 @@ def test_steering_noise_has_the_stated_std_and_correlation(corr_s):
 
 
 def test_dataset_transitions_enter_the_replay_in_order():
-    from regq_agent.buffer import FeatureReplayBuffer
+    from regq_agent.racing.replay import FeatureReplayBuffer
 
     is_first = np.array([1, 0, 0, 0, 1, 0, 0], dtype=bool)  # episodes of 4 and 3 frames
     n = len(is_first)

@@ -68,7 +68,7 @@ def test_shipped_reference_loads_acts_within_bounds_and_has_metadata(name: str) 
     assert meta == reference_metadata(name)
     assert meta["env_id"] == name
     trained = meta["trained_by"]
-    assert "regq_agent.ddpg" in trained["command"] and "--alpha 0" in trained["command"]
+    assert "regq_agent.mujoco" in trained["command"] and "--alpha 0" in trained["command"]
     assert trained["steps"] > 0 and isinstance(trained["seed"], int)
     ev = meta["evaluation"]
     assert ev["episodes"] == 10 and len(ev["returns"]) == 10

@@ -9,12 +9,12 @@ import math
 import pytest
 import torch
 
-from regq_agent import greedy
-from regq_agent.buffer import FeatureReplayBuffer
-from regq_agent.config import PRESETS
-from regq_agent.diagnostics import CURVE_ACTIONS, DIAGNOSTIC_COLUMNS, TRAINING_COLUMNS
 from regq_agent.losses import boundary_actions, boundary_loss, critic_td_loss, td_target
 from regq_agent.networks import Actor, Critic
+from regq_agent.racing import greedy
+from regq_agent.racing.config import PRESETS
+from regq_agent.racing.diagnostics import CURVE_ACTIONS, DIAGNOSTIC_COLUMNS, TRAINING_COLUMNS
+from regq_agent.racing.replay import FeatureReplayBuffer
 from tests.conftest import TINY
 
 F, D = 6, 1

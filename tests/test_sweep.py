@@ -7,7 +7,7 @@ import json
 
 import pytest
 
-from regq_agent.sweep import (
+from regq_agent.experiments.sweep import (
     EFFICIENCY_COLUMNS,
     SWEEP_COLUMNS,
     best_alpha_key,
@@ -107,7 +107,7 @@ def test_sample_efficiency_counts_samples_and_pools_methods(tmp_path):
 
 @pytest.mark.slow
 def test_ablation_reports_each_seeds_gain_over_its_own_pretrained_actor(tmp_path):
-    from regq_agent.sweep import ABLATION_COLUMNS, ablate
+    from regq_agent.experiments.sweep import ABLATION_COLUMNS, ablate
 
     rows = ablate(TINY.replace(epochs=1), ["default", "boundary_on"], [0], tmp_path)
     assert [r["variant"] for r in rows] == ["default", "boundary_on"]

@@ -167,7 +167,6 @@ class Car:
             front_on_grass, rear_on_grass: surface under each axle.
             dt_s: the substep length that caps the damping forces.
         """
-        s = self.spec
         body = self.body
         theta = body.angle
         cos_t, sin_t = math.cos(theta), math.sin(theta)
@@ -178,70 +177,79 @@ class Car:
         fx_total = 0.0
         fy_total = 0.0
         torque = 0.0
-
-        speed = math.hypot(vx, vy)
-
         for is_front in (True, False):
-            arm = s.front_axle_m if is_front else -s.rear_axle_m
-            # velocity of the axle point: v + omega x r, r = arm * (cos, sin)
-            rx, ry = arm * cos_t, arm * sin_t
-            pvx = vx - omega * ry
-            pvy = vy + omega * rx
-            wheel_angle = theta + delta if is_front else theta
-            cw, sw = math.cos(wheel_angle), math.sin(wheel_angle)
-            v_long = pvx * cw + pvy * sw
-            v_lat = -pvx * sw + pvy * cw
-            axle_mass = self._mass_front if is_front else self._mass_rear
-            grass = front_on_grass if is_front else rear_on_grass
-            mu = s.grass_mu if grass else s.tyre_mu
-            f_max = mu * (self._load_front_n if is_front else self._load_rear_n)
-
-            # lateral: linear in slip angle, capped by the one-substep damping limit
-            slip = math.atan2(v_lat, max(abs(v_long), 1.0))
-            f_lat = -slip * (s.cornering_stiffness_front_n_per_rad if is_front
-                             else s.cornering_stiffness_rear_n_per_rad)
-            f_lat_cap = axle_mass * abs(v_lat) / dt_s
-            f_lat = max(-f_lat_cap, min(f_lat_cap, f_lat))
-
-            # longitudinal: drive (rear), brakes (both), capped so braking never reverses
-            f_long = 0.0
-            if not is_front and throttle > 0.0:
-                f_long += throttle * min(s.engine_power_w / max(v_long, 1.0), s.max_drive_force_n)
-            if brake > 0.0 and v_long != 0.0:
-                share = s.brake_front_share if is_front else 1.0 - s.brake_front_share
-                f_brake = brake * share * s.max_brake_force_n
-                f_brake = min(f_brake, axle_mass * abs(v_long) / dt_s)
-                f_long -= math.copysign(f_brake, v_long)
-
-            # friction circle; the drive force only gets the grip the tyre does not need
-            # sideways (a traction control), while braking shares it proportionally
-            if abs(f_lat) > f_max:
-                f_lat = math.copysign(f_max, f_lat)
-            if f_long > 0.0:
-                f_long = min(f_long, math.sqrt(f_max * f_max - f_lat * f_lat))
-            else:
-                f_norm = math.hypot(f_long, f_lat)
-                if f_norm > f_max:
-                    scale = f_max / f_norm
-                    f_long *= scale
-                    f_lat *= scale
-
-            fwx = f_long * cw - f_lat * sw
-            fwy = f_long * sw + f_lat * cw
+            fwx, fwy, tq = self._axle_force(
+                is_front, theta + delta if is_front else theta, cos_t, sin_t, vx, vy, omega,
+                throttle, brake, front_on_grass if is_front else rear_on_grass, dt_s)
             fx_total += fwx
             fy_total += fwy
-            torque += rx * fwy - ry * fwx
-
-        # drag and rolling resistance along the velocity, at the centre of mass
-        if speed > 1e-6:
-            crr = s.grass_rolling_resistance if (front_on_grass or rear_on_grass) else (
-                s.rolling_resistance
-            )
-            f_res = 0.5 * s.air_density_kg_m3 * s.drag_area_m2 * speed * speed
-            f_res += crr * s.mass_kg * GRAVITY_MPS2
-            f_res = min(f_res, s.mass_kg * speed / dt_s)
-            fx_total -= f_res * vx / speed
-            fy_total -= f_res * vy / speed
-
-        body.force = (fx_total, fy_total)
+            torque += tq
+        fx_res, fy_res = self._resistance(vx, vy, front_on_grass or rear_on_grass, dt_s)
+        body.force = (fx_total - fx_res, fy_total - fy_res)
         body.torque = torque
+
+    def _axle_force(self, is_front: bool, wheel_angle: float, cos_t: float, sin_t: float,
+                    vx: float, vy: float, omega: float, throttle: float, brake: float,
+                    grass: bool, dt_s: float) -> tuple[float, float, float]:
+        """One axle's tyre force in the world frame (N, N) and its torque about the centre of
+        mass (N m); ``wheel_angle`` is the wheels' heading (rad), ``cos_t, sin_t`` the body's."""
+        s = self.spec
+        arm = s.front_axle_m if is_front else -s.rear_axle_m
+        # velocity of the axle point: v + omega x r, r = arm * (cos, sin)
+        rx, ry = arm * cos_t, arm * sin_t
+        pvx = vx - omega * ry
+        pvy = vy + omega * rx
+        cw, sw = math.cos(wheel_angle), math.sin(wheel_angle)
+        v_long = pvx * cw + pvy * sw
+        v_lat = -pvx * sw + pvy * cw
+        axle_mass = self._mass_front if is_front else self._mass_rear
+        mu = s.grass_mu if grass else s.tyre_mu
+        f_max = mu * (self._load_front_n if is_front else self._load_rear_n)
+
+        # lateral: linear in slip angle, capped by the one-substep damping limit
+        slip = math.atan2(v_lat, max(abs(v_long), 1.0))
+        f_lat = -slip * (s.cornering_stiffness_front_n_per_rad if is_front
+                         else s.cornering_stiffness_rear_n_per_rad)
+        f_lat_cap = axle_mass * abs(v_lat) / dt_s
+        f_lat = max(-f_lat_cap, min(f_lat_cap, f_lat))
+
+        # longitudinal: drive (rear), brakes (both), capped so braking never reverses
+        f_long = 0.0
+        if not is_front and throttle > 0.0:
+            f_long += throttle * min(s.engine_power_w / max(v_long, 1.0), s.max_drive_force_n)
+        if brake > 0.0 and v_long != 0.0:
+            share = s.brake_front_share if is_front else 1.0 - s.brake_front_share
+            f_brake = brake * share * s.max_brake_force_n
+            f_brake = min(f_brake, axle_mass * abs(v_long) / dt_s)
+            f_long -= math.copysign(f_brake, v_long)
+
+        # friction circle; the drive force only gets the grip the tyre does not need
+        # sideways (a traction control), while braking shares it proportionally
+        if abs(f_lat) > f_max:
+            f_lat = math.copysign(f_max, f_lat)
+        if f_long > 0.0:
+            f_long = min(f_long, math.sqrt(f_max * f_max - f_lat * f_lat))
+        else:
+            f_norm = math.hypot(f_long, f_lat)
+            if f_norm > f_max:
+                scale = f_max / f_norm
+                f_long *= scale
+                f_lat *= scale
+
+        fwx = f_long * cw - f_lat * sw
+        fwy = f_long * sw + f_lat * cw
+        return fwx, fwy, rx * fwy - ry * fwx
+
+    def _resistance(self, vx: float, vy: float, on_grass: bool,
+                    dt_s: float) -> tuple[float, float]:
+        """Drag and rolling resistance (N, N, world frame) opposing the velocity ``(vx, vy)``
+        m/s at the centre of mass, capped so one substep cannot reverse it."""
+        s = self.spec
+        speed = math.hypot(vx, vy)
+        if speed <= 1e-6:
+            return 0.0, 0.0
+        crr = s.grass_rolling_resistance if on_grass else s.rolling_resistance
+        f_res = 0.5 * s.air_density_kg_m3 * s.drag_area_m2 * speed * speed
+        f_res += crr * s.mass_kg * GRAVITY_MPS2
+        f_res = min(f_res, s.mass_kg * speed / dt_s)
+        return f_res * vx / speed, f_res * vy / speed

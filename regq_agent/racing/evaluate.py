@@ -15,10 +15,10 @@ import numpy as np
 import torch
 
 from regq_agent.checkpoint import load_checkpoint
-from regq_agent.config import RacingConfig, from_dict
-from regq_agent.features import FeatureNet
-from regq_agent.greedy import CHECKPOINT, make_env
 from regq_agent.networks import Actor
+from regq_agent.racing.config import RacingConfig, from_dict
+from regq_agent.racing.features import FeatureNet
+from regq_agent.racing.greedy import CHECKPOINT, make_env
 from regq_envs.rollout import run_episode
 
 

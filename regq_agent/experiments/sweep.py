@@ -23,9 +23,9 @@ from typing import Any
 import numpy as np
 
 from regq_agent.cli import Parser, UsageError
-from regq_agent.config import PRESETS, RacingConfig, add_config_arguments, config_from_args
-from regq_agent.greedy import CHECKPOINT, EpisodeResult, read_metrics
-from regq_agent.trials import run_trials
+from regq_agent.experiments.trials import run_trials
+from regq_agent.racing.config import PRESETS, RacingConfig, add_config_arguments, config_from_args
+from regq_agent.racing.greedy import CHECKPOINT, EpisodeResult, read_metrics
 from regq_envs.atomic import write_csv, write_json
 
 DEFAULT_ALPHAS = (100.0, 0.25, 0.1, 0.05, 0.01, 0.0)
@@ -97,7 +97,7 @@ def run_pretrained(cfg: RacingConfig, out: Path) -> str:
     """The alpha-free stages of one seed (a trial of its own); returns its folder."""
     import torch
 
-    from regq_agent.greedy import train
+    from regq_agent.racing.greedy import train
 
     torch.set_num_threads(cfg.torch_threads)
     run = pretrained_dir(out, cfg.seed)
@@ -109,7 +109,7 @@ def run_pretrained(cfg: RacingConfig, out: Path) -> str:
 def run_trial(cfg: RacingConfig, out: Path, name: str | None = None) -> str:
     """One trial (an alpha or a named variant) of one seed from its seed's pretrained actor;
     resumes if interrupted, continues if it has fewer epochs than ``cfg.epochs``."""
-    from regq_agent.greedy import train
+    from regq_agent.racing.greedy import train
 
     run = trial_dir(out, name or cfg.alpha, cfg.seed)
     if not _finished(run, cfg):
@@ -205,7 +205,7 @@ def aggregate(out: Path, table: Path | None = None) -> list[dict[str, Any]]:
     table = table or out / "racing_alpha_sweep.csv"
     write_csv(table, SWEEP_COLUMNS, rows)
     if curves:
-        from regq_agent.plots import plot_epochs
+        from regq_agent.experiments.plots import plot_epochs
 
         seeds_used = sorted(bot_by_seed)
         title = f"RegQRacing-v0 alpha sweep, preset {base.preset}, seeds {seeds_used}"
@@ -350,7 +350,7 @@ def sample_efficiency(out: Path, sac_runs: Sequence[Path], table: Path,
                      "episodes": len(values), "mean_pct_of_bot": round(float(np.mean(values)), 2),
                      "std_pct_of_bot": round(float(np.std(values)), 2)})
     write_csv(table, EFFICIENCY_COLUMNS, rows)
-    from regq_agent.plots import plot_sample_efficiency
+    from regq_agent.experiments.plots import plot_sample_efficiency
 
     plot_sample_efficiency(table.with_suffix(".png"), rows, best_alpha, base.preset, floors or {})
     return rows

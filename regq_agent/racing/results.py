@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from regq_agent.config import RacingConfig
+from regq_agent.racing.config import RacingConfig
 from regq_envs.atomic import write_csv, write_json
 
 
@@ -82,7 +82,7 @@ def write_results(out: Path, cfg: RacingConfig, bot: list[EpisodeResult],
     summary = summarise(cfg, bot, tests, timings, stage_info)
     write_json(out / "summary.json", summary)
     if tests:
-        from regq_agent.plots import plot_epochs
+        from regq_agent.experiments.plots import plot_epochs
 
         plot_epochs(out / "fig3.png", {f"alpha={cfg.alpha:g}": tests}, bot,
                     title=f"RegQRacing-v0 ({cfg.track}), preset {cfg.preset}, seed {cfg.seed}")

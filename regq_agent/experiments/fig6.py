@@ -1,7 +1,7 @@
 """The paper's Fig. 6 on MuJoCo: 4 tasks x {0, 0.1, decay} x seeds of regularised DDPG, run
 resumably and aggregated into one CSV and a plot per task; and the per-run eval plot.
 
-    python -m regq_agent.ddpg fig6 --steps 100000 --seeds 0 1 2 3 4 --jobs 2
+    python -m regq_agent.mujoco fig6 --steps 100000 --seeds 0 1 2 3 4 --jobs 2
 """
 
 from __future__ import annotations
@@ -18,11 +18,11 @@ from typing import Any
 import numpy as np
 
 from regq_agent.cli import Parser
-from regq_agent.ddpg_env import reference_mean_return
-from regq_agent.trials import run_trials
+from regq_agent.experiments.trials import run_trials
+from regq_agent.mujoco.env import reference_mean_return
 from regq_envs.atomic import write_csv
 
-EVAL_CSV = "eval.csv"  # what each DDPG run folder holds (regq_agent.ddpg writes it)
+EVAL_CSV = "eval.csv"  # what each DDPG run folder holds (regq_agent.mujoco.ddpg writes it)
 FIG6_ENVS = ("HalfCheetah-v5", "Hopper-v5", "InvertedDoublePendulum-v5", "Swimmer-v5")
 FIG6_VARIANTS = ("0", "0.1", "decay")
 
@@ -37,15 +37,15 @@ class _Trial:
 
 
 def _run_trial(trial: _Trial) -> str:
-    from regq_agent.ddpg import parse_config, train
+    from regq_agent.mujoco.ddpg import parse_config, train
 
     cfg = parse_config(trial.argv)
-    train(cfg, command=shlex.join(["python", "-m", "regq_agent.ddpg", *trial.argv]))
+    train(cfg, command=shlex.join(["python", "-m", "regq_agent.mujoco", *trial.argv]))
     return str(trial.run_dir)
 
 
 def fig6_main(argv: Sequence[str] | None = None) -> int:
-    """``python -m regq_agent.ddpg fig6``: run (resumably) and aggregate the Fig. 6 comparison.
+    """``python -m regq_agent.mujoco fig6``: run (resumably) and aggregate the Fig. 6 comparison.
 
     Defaults: 4 tasks x {0, 0.1, decay} x 5 seeds x 200k env steps, evaluated every 10k steps
     on 5 episodes, 2 trials at a time (12M env steps; results/README.md has the wall-clocks).
@@ -55,7 +55,7 @@ def fig6_main(argv: Sequence[str] | None = None) -> int:
     ``<png_prefix>_<env>.png`` per task: mean over seeds with a +-1 std band per variant and the
     reference actor's mean return as a black line (as the paper's Fig. 6).
     """
-    p = Parser(prog="python -m regq_agent.ddpg fig6",
+    p = Parser(prog="python -m regq_agent.mujoco fig6",
                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter,
                                 description=fig6_main.__doc__)
     p.add_argument("--envs", nargs="+", default=list(FIG6_ENVS), help="tasks")

@@ -34,25 +34,13 @@ import torch
 from torch import Tensor
 from tqdm import tqdm
 
-from regq_agent import diagnostics as diag
-from regq_agent.buffer import FeatureBatch, FeatureReplayBuffer
+import regq_agent.racing.diagnostics as diag
 from regq_agent.checkpoint import load_checkpoint, save_checkpoint
 from regq_agent.cli import UsageError
-from regq_agent.config import RacingConfig, check_compatible, from_dict, to_dict
-from regq_agent.features import FeatureNet
-from regq_agent.losses import (
-    boundary_actions,
-    boundary_loss,
-    critic_td_loss,
-    l2_distance,
-    regularised_actor_loss,
-    relative_l1,
-    rho,
-    td_target,
-)
 from regq_agent.networks import Actor, Critic
 from regq_agent.provenance import run_record
-from regq_agent.racing_data import (
+from regq_agent.racing.config import RacingConfig, check_compatible, from_dict, to_dict
+from regq_agent.racing.data import (
     LabelledDataset,
     LockstepActor,
     TestRound,
@@ -66,20 +54,30 @@ from regq_agent.racing_data import (
     save_dataset,
     steering_noise,
 )
-from regq_agent.racing_results import (
+from regq_agent.racing.features import FeatureNet
+from regq_agent.racing.replay import FeatureReplayBuffer
+from regq_agent.racing.results import (
     EpisodeResult,
     episode_rows,
     read_metrics,
     summarise,
     write_results,
 )
-from regq_agent.supervised import compute_features, finetune_features, pretrain_actor
+from regq_agent.racing.supervised import compute_features, finetune_features, pretrain_actor
+from regq_agent.racing.updates import (
+    actor_batch,
+    regulariser_distance,
+    regulariser_weight,
+    update_actor,
+    update_critic,
+)
 from regq_envs.atomic import atomic_write, write_csv, write_json
 
-__all__ = [  # the data and results helpers live in racing_data / racing_results
+__all__ = [  # re-exported from racing.data, racing.results and racing.updates
     "CHECKPOINT", "EpisodeResult", "LabelledDataset", "LockstepActor", "Run", "RunState",
     "TestRound", "actor_batch", "add_dataset_to_replay", "collect_dataset", "episode_seed",
-    "make_env", "previous_index", "read_metrics", "run_bot_episodes", "run_test_episodes",
+    "make_env", "previous_index", "read_metrics", "regulariser_distance",
+    "regulariser_weight", "run_bot_episodes", "run_test_episodes",
     "steering_noise", "summarise", "train", "update_actor", "update_critic",
 ]
 
@@ -91,131 +89,10 @@ DATASET_FEATURES = "dataset_features.pt"  # frozen features of the dataset, for 
 DIAG_BATCH = 1024  # replay rows the per-epoch diagnostics are measured on
 
 
-# ----------------------------------------------------------------------------------------------
-# the regulariser of eq. (4) in the forms the config names
-# ----------------------------------------------------------------------------------------------
-def regulariser_distance(cfg: RacingConfig, pi: Tensor, ref: Tensor) -> Tensor:
-    """rho of eq. (4), ``(B,)``: eq. (8) (``paper``), squared L2 (``l2``) or eq. (7)."""
-    if cfg.rho_form == "l2":
-        return l2_distance(pi, ref)
-    if cfg.rho_form == "loss7":
-        return relative_l1(pi, ref, cfg.supervised_eps)
-    return rho(pi, ref, cfg.rho_eps)
-
-
-def regulariser_weight(cfg: RacingConfig, q_ref: Tensor) -> Tensor:
-    """w(x) of eq. (4), ``(B,)``, a constant: Q(x, ref), max(0, Q(x, ref)) or 1."""
-    if cfg.weight_form == "constant":
-        return torch.ones_like(q_ref)
-    q_ref = q_ref.detach()
-    return q_ref.clamp(min=0.0) if cfg.weight_form == "clamped" else q_ref
-
-
-def actor_batch(cfg: RacingConfig, buffer: FeatureReplayBuffer,
-                dataset: LabelledDataset | None, gen: torch.Generator) -> FeatureBatch:
-    """An actor batch: ``round(actor_dataset_share * batch_size)`` rows from the dataset (with
-    the bot's labels as reference and the executed previous action), the rest from the replay.
-
-    Only ``feat``, ``prev_feat``, ``prev_action`` and ``ref_action`` of dataset rows are real;
-    their other fields are zeros (the actor loss reads none of them).
-    """
-    b = buffer.sample(cfg.batch_size, gen)
-    n_data = round(cfg.actor_dataset_share * cfg.batch_size) if dataset is not None else 0
-    if n_data == 0:
-        return b
-    idx = torch.randint(len(dataset.labels), (n_data,), generator=gen)
-    prev = dataset.prev[idx]
-    rows = {"feat": dataset.feat[idx].float(), "prev_feat": dataset.feat[prev].float(),
-            "prev_action": dataset.actions[prev], "ref_action": dataset.labels[idx]}
-    keep = cfg.batch_size - n_data
-    return FeatureBatch(*(
-        torch.cat([getattr(b, f)[:keep], rows[f].to(getattr(b, f).device)])
-        if f in rows else torch.cat([getattr(b, f)[:keep],
-                                     torch.zeros_like(getattr(b, f)[:n_data])])
-        for f in FeatureBatch._fields))
-
-
-def update_critic(
-    cfg: RacingConfig, critic: Critic, actor: Actor, buffer: FeatureReplayBuffer,
-    opt: torch.optim.Optimizer, gen: torch.Generator, steps: int | None = None,
-) -> float:
-    """``steps`` (N_GD_UPDATE_CRITIC) Adam steps on (6) plus ``boundary_weight`` times the
-    boundary samples' Q(x, t1) = Q(x, t2) = 0; returns the mean loss. ``actor`` is the acting
-    actor (it gives the TD target's next action)."""
-    steps = cfg.n_gd_update_critic if steps is None else steps
-    boundary = cfg.boundary_augmentation and cfg.boundary_weight > 0
-    total = 0.0
-    for _ in tqdm(range(steps), desc="critic updates", unit="step", leave=False):
-        b = buffer.sample(cfg.batch_size, gen)
-        # ---- TD target r + gamma Q(x', pi(x')), with the next state's previous action = c_i
-        with torch.no_grad():
-            next_action = actor(b.next_feat, b.next_prev_feat)
-            q_next = critic(b.next_feat, b.next_prev_feat, next_action, b.next_prev_action)
-            target = td_target(b.reward * cfg.reward_scale, q_next, cfg.gamma, b.terminated)
-        if boundary:
-            # ---- one forward pass for the real and the two boundary samples Q(x, t1), Q(x, t2)
-            low, high = boundary_actions(b.action)
-            q_all = critic(b.feat.repeat(3, 1), b.prev_feat.repeat(3, 1),
-                           torch.cat([b.action, low, high]), b.prev_action.repeat(3, 1))
-            q, q_low, q_high = q_all.chunk(3)
-            loss = critic_td_loss(q, target) + cfg.boundary_weight * boundary_loss(q_low, q_high)
-        else:
-            q = critic(b.feat, b.prev_feat, b.action, b.prev_action)
-            loss = critic_td_loss(q, target)
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        opt.step()
-        total += loss.item()
-    return total / max(1, steps)
-
-
-def update_actor(
-    cfg: RacingConfig, actor: Actor, critic: Critic, buffer: FeatureReplayBuffer,
-    opt: torch.optim.Optimizer, gen: torch.Generator, dataset: LabelledDataset | None = None,
-    acting: Actor | None = None, step0: int = 0,
-) -> dict[str, float]:
-    """N_GD_UPDATE_ACTOR Adam steps maximising (3): Q(x, pi) - alpha w(x) rho(pi, ref).
-
-    Args:
-        dataset: source of the ``actor_dataset_share`` rows of each batch.
-        acting: the acting actor, moved towards ``actor`` by ``rl_soft_update`` after each step
-            (``None`` or ``actor`` itself: no averaging).
-        step0: actor steps taken before this call (for the lr warm-up).
-    """
-    critic.requires_grad_(False)
-    need_q_ref = cfg.alpha > 0 and cfg.weight_form != "constant"
-    q_sum = reg_sum = 0.0
-    for k in tqdm(range(cfg.n_gd_update_actor), desc="actor updates", unit="step", leave=False):
-        if cfg.actor_lr_warmup_steps:
-            for group in opt.param_groups:
-                group["lr"] = cfg.actor_lr * min(1.0, (step0 + k + 1) / cfg.actor_lr_warmup_steps)
-        b = actor_batch(cfg, buffer, dataset, gen)
-        pi = actor(b.feat, b.prev_feat)
-        q_pi = critic(b.feat, b.prev_feat, pi, b.prev_action)
-        with torch.no_grad():  # w(x), a constant
-            q_ref = (critic(b.feat, b.prev_feat, b.ref_action, b.prev_action) if need_q_ref
-                     else torch.zeros_like(q_pi))
-        weight = regulariser_weight(cfg, q_ref)
-        rho_value = regulariser_distance(cfg, pi, b.ref_action)
-        loss = regularised_actor_loss(q_pi, weight, rho_value, cfg.alpha)
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        opt.step()
-        if acting is not None and acting is not actor:
-            with torch.no_grad():  # ---- acting <- (1 - c) acting + c actor
-                for p_act, p in zip(acting.parameters(), actor.parameters(), strict=True):
-                    p_act.lerp_(p, cfg.rl_soft_update)
-        q_sum += q_pi.mean().item()
-        reg_sum += (weight * rho_value).mean().item()
-    critic.requires_grad_(True)
-    n = max(1, cfg.n_gd_update_actor)
-    return {"actor_q": q_sum / n, "reg": reg_sum / n}
-
-
 def measure_epoch(cfg: RacingConfig, epoch: int, actor: Actor, critic: Critic,
                   buffer: FeatureReplayBuffer, dataset: LabelledDataset,
                   round_: TestRound) -> dict[str, float]:
-    """The ``diagnostics.csv`` row of ``epoch`` (see :mod:`regq_agent.diagnostics`)."""
+    """The ``diagnostics.csv`` row of ``epoch`` (see :mod:`regq_agent.racing.diagnostics`)."""
     gen = torch.Generator().manual_seed(cfg.seed * 1000 + epoch)  # not the training stream
     row = diag.epoch_diagnostics(
         buffer.sample(DIAG_BATCH, gen), actor, critic, gamma=cfg.gamma,

@@ -13,11 +13,11 @@ from numpy.typing import NDArray
 from torch import Tensor
 from tqdm import tqdm
 
-from regq_agent.config import RacingConfig
-from regq_agent.features import FeatureNet
 from regq_agent.losses import supervised_loss
 from regq_agent.networks import Actor
-from regq_agent.racing_data import previous_index
+from regq_agent.racing.config import RacingConfig
+from regq_agent.racing.data import previous_index
+from regq_agent.racing.features import FeatureNet
 
 
 # ----------------------------------------------------------------------------------------------

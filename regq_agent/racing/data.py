@@ -16,12 +16,12 @@ from numpy.typing import NDArray
 from torch import Tensor
 from tqdm import tqdm
 
-from regq_agent import diagnostics as diag
-from regq_agent.buffer import FeatureReplayBuffer
-from regq_agent.config import RacingConfig
-from regq_agent.features import FeatureNet
+import regq_agent.racing.diagnostics as diag
 from regq_agent.networks import Actor
-from regq_agent.racing_results import EpisodeResult
+from regq_agent.racing.config import RacingConfig
+from regq_agent.racing.features import FeatureNet
+from regq_agent.racing.replay import FeatureReplayBuffer
+from regq_agent.racing.results import EpisodeResult
 from regq_envs.atomic import atomic_write
 from regq_envs.rollout import reference_policy, run_episode, run_lockstep
 

@@ -1,7 +1,7 @@
 """Export a DDPG run's actor as a reference actor file (``regq-mlp-actor``, read by
 :func:`regq_envs.load_reference`) with its measured return.
 
-    python -m regq_agent.ddpg export runs/hc --out my_actor                # -> my_actor.npz
+    python -m regq_agent.mujoco export runs/hc --out my_actor                # -> my_actor.npz
 """
 
 from __future__ import annotations
@@ -15,8 +15,8 @@ from typing import Any
 
 from regq_agent.checkpoint import load_checkpoint
 from regq_agent.cli import Parser
-from regq_agent.ddpg import CHECKPOINT, DDPGConfig
-from regq_agent.ddpg_env import RunningMeanStd, actor_snapshot, base_id, evaluate_policy, make_env
+from regq_agent.mujoco.ddpg import CHECKPOINT, DDPGConfig
+from regq_agent.mujoco.env import RunningMeanStd, actor_snapshot, base_id, evaluate_policy, make_env
 from regq_agent.networks import MLPActor
 
 
@@ -54,7 +54,7 @@ def export_reference(run_dir: str | os.PathLike[str], out_path: str | os.PathLik
         "description": f"DDPG actor: MLP {'-'.join(map(str, cfg.hidden))}, ReLU"
                        f"{', LayerNorm' if cfg.layer_norm else ''}, tanh output, observations "
                        f"normalised by the training run's running mean/std",
-        "trained_by": {"algorithm": f"regq_agent.ddpg (alpha={cfg.alpha})",
+        "trained_by": {"algorithm": f"regq_agent.mujoco.ddpg (alpha={cfg.alpha})",
                        "command": cfg_json.get("command"), "steps": int(ck["step"]),
                        "seed": cfg.seed, "noise": cfg.noise,
                        "wall_s": round(float(ck["wall_s"]), 1),
@@ -70,8 +70,8 @@ def export_reference(run_dir: str | os.PathLike[str], out_path: str | os.PathLik
 
 
 def export_main(argv: Sequence[str]) -> int:
-    """``python -m regq_agent.ddpg export RUN_DIR --out FILE [--episodes 10]``."""
-    p = Parser(prog="python -m regq_agent.ddpg export",
+    """``python -m regq_agent.mujoco export RUN_DIR --out FILE [--episodes 10]``."""
+    p = Parser(prog="python -m regq_agent.mujoco export",
                                 description="Write a run's actor as a reference actor file.")
     p.add_argument("run_dir", help="run folder with checkpoint.pt")
     p.add_argument("--out", required=True, help="output file (.npz added), e.g. "

@@ -31,9 +31,9 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from regq_agent.buffer import FeatureBatch
 from regq_agent.losses import supervised_loss
 from regq_agent.networks import Actor, Critic
+from regq_agent.racing.replay import FeatureBatch
 
 #: ``diagnostics.csv`` columns, in order; the training means are empty in the last row.
 DIAGNOSTIC_COLUMNS = (
@@ -146,7 +146,7 @@ def plot_q_curves(path: Path, rows: Sequence[Mapping[str, Any]], title: str = ""
         rows: :func:`q_curves` rows with an ``epoch`` key added.
         title: figure title.
     """
-    from regq_agent.plots import _save, plt
+    from regq_agent.experiments.plots import _save, plt
 
     states = sorted({r["state"] for r in rows})
     epochs = sorted({r["epoch"] for r in rows})
