@@ -31,6 +31,20 @@ def cpu_model() -> str:
     return platform.processor() or platform.machine()
 
 
+def cpu_features() -> str:
+    """The matrix and vector extensions a benchmark's figures depend on, from ``/proc/cpuinfo``
+    (``amx_bf16``, ``avx512_bf16``, ``avx512f``, ``avx2``), space-separated; ``""`` elsewhere."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("flags"):
+                flags = set(line.split(":", 1)[1].split())
+                return " ".join(f for f in ("amx_bf16", "avx512_bf16", "avx512f", "avx2")
+                                if f in flags)
+    except OSError:
+        pass
+    return ""
+
+
 def _cpu_times() -> tuple[int, int] | None:
     """(total, steal) jiffies of all CPUs from ``/proc/stat``, if readable."""
     try:
@@ -55,7 +69,8 @@ class Recorder:
         self.name = name
         self.figures: dict[str, Any] = {}
         self.info: dict[str, Any] = {
-            "cpu_model": cpu_model(), "cores": __import__("os").cpu_count(),
+            "cpu_model": cpu_model(), "cpu_features": cpu_features(),
+            "cores": __import__("os").cpu_count(),
             "python": platform.python_version(), "numpy": numpy.__version__,
             "gymnasium": gymnasium.__version__,
             "command": shlex.join([Path(sys.executable).name, *sys.argv]),

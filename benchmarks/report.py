@@ -21,7 +21,8 @@ END = "<!-- end of speed tables -->"
 
 def _machine(data: dict) -> str:
     steal = data.get("cpu_steal_share")
-    return (f"{data['cpu_model']}, {data['cores']} cores, torch threads "
+    features = f" ({data['cpu_features']})" if data.get("cpu_features") else ""
+    return (f"{data['cpu_model']}{features}, {data['cores']} cores, torch threads "
             f"{data.get('torch_threads', '-')}, python {data['python']}, torch "
             f"{data.get('torch', '-')}, gymnasium {data['gymnasium']}"
             + (f", {100 * steal:.0f}% CPU steal" if steal is not None else "")

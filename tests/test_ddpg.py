@@ -195,3 +195,18 @@ def test_dict_observation_task_with_the_analytic_reference(tmp_path: Path) -> No
     cfg = json.loads((out / "config.json").read_text())
     assert cfg["reference_resolved"] == "FetchReach-v4" and cfg["obs_dim"] == 16
     assert [int(r["step"]) for r in _rows(out)] == [0, 100, 200]
+
+
+@pytest.mark.parametrize("flush", [True, False])
+def test_flush_denormal_sets_the_float_mode_it_names(tmp_path: Path, flush: bool) -> None:
+    flag = "--flush-denormal" if flush else "--no-flush-denormal"
+    cfg = parse_config(["--env", "Pendulum-v1", "--alpha", "0", "--steps", "100",
+                        "--eval-every", "100", "--eval-episodes", "1", "--out",
+                        str(tmp_path / "p"), "--no-progress", flag])
+    assert cfg.flush_denormal is flush
+    try:
+        train(cfg)
+        tiny = torch.tensor([1e-39]) * torch.tensor([1.0])  # a float32 denormal
+        assert (tiny.item() == 0.0) is flush
+    finally:
+        torch.set_flush_denormal(False)

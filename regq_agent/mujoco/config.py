@@ -83,6 +83,9 @@ class DDPGConfig:
     )
     obs_clip: float = option(5.0, 'clip normalised observations to +-this')
     threads: int = option(1, 'torch intra-op threads (small nets run fastest on one)')
+    flush_denormal: bool = option(
+        True, "flush denormal floats to zero (x86 FTZ/DAZ; arithmetic on denormals is slow)"
+    )
     progress: bool = option(True, 'show a tqdm progress bar')
     tensorboard: bool = option(False, 'also write TensorBoard scalars to OUT/tb')
     stop_after: int = option(

@@ -26,7 +26,9 @@ Where this file departs from Baselines: hidden activations are ReLU (``regq_agen
 Baselines' mlp uses tanh); ``terminated`` (not the time-limit ``truncated``) stops
 bootstrapping; the observation statistics are updated once per cycle rather than per step;
 evaluation runs ``--eval-episodes`` full episodes every ``--eval-every`` steps instead of 100
-steps per cycle. As in Baselines (one ``sess.run`` computes both gradients), actor and critic
+steps per cycle. Denormal floats are flushed to zero (``--no-flush-denormal`` keeps
+them): x86 CPUs compute on them in microcode, and the tiny gradients of a converging network make
+them common. As in Baselines (one ``sess.run`` computes both gradients), actor and critic
 gradients come from the same pre-update critic and one optimiser step applies both.
 
 The update itself is written twice: ``AutogradDDPGUpdate`` below (autograd, the readable
@@ -218,6 +220,7 @@ def train(cfg: DDPGConfig, command: str | None = None) -> dict[str, Any]:
     """
     validate_config(cfg)
     torch.set_num_threads(cfg.threads)
+    torch.set_flush_denormal(cfg.flush_denormal)
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
     reference = _reference_name(cfg)
