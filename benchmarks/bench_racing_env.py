@@ -3,14 +3,17 @@
     python benchmarks/bench_racing_env.py [--steps 20000] [--peer-steps 2000]
 
 Both envs take uniformly random actions with 96x96 RGB observations, through ``gym.make`` (so
-with the same wrappers), on one process. Prints steps/s of each, their ratio, the mean reset
-time of ours, and the bot's steps/s (reference action fed back). CarRacing-v3 needs the
-``bench`` extra (``gymnasium[box2d]``); without it only our figures are printed.
+with the same wrappers), on one process. Steady state only: each measurement first steps
+``--warmup`` untimed steps. The contenders alternate ``--repeats`` times; each figure is the
+median over its trials (the minimum is printed beside it). Also the mean reset time of ours and
+the bot's steps/s (reference action fed back). CarRacing-v3 needs the ``bench`` extra
+(``gymnasium[box2d]``); without it only our figures are printed.
 """
 
 from __future__ import annotations
 
 import argparse
+import statistics
 import time
 
 import gymnasium as gym
@@ -20,12 +23,14 @@ from common import Recorder  # benchmarks/common.py (the script's folder is on s
 import regq_envs  # noqa: F401
 
 
-def steps_per_second(env: gym.Env, steps: int, policy: str = "random") -> float:
+def steps_per_second(env: gym.Env, steps: int, policy: str = "random", warmup: int = 200) -> float:
     obs, info = env.reset(seed=0)
     env.action_space.seed(0)
-    actions = [env.action_space.sample() for _ in range(steps)]
+    actions = [env.action_space.sample() for _ in range(steps + warmup)]
     start = time.perf_counter()
-    for a in actions:
+    for k, a in enumerate(actions):
+        if k == warmup:
+            start = time.perf_counter()
         if policy == "bot":
             a = info["reference_action"]
         obs, reward, terminated, truncated, info = env.step(a)
@@ -45,37 +50,45 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=20_000)
     parser.add_argument("--peer-steps", type=int, default=2_000)
+    parser.add_argument("--warmup", type=int, default=200, help="untimed steps first")
+    parser.add_argument("--repeats", type=int, default=2, help="trials per contender")
     args = parser.parse_args()
     rec = Recorder("racing_env")
-
-    ours = gym.make("RegQRacing-v0")
-    ours_sps = steps_per_second(ours, args.steps)
-    bot_sps = steps_per_second(ours, args.steps, policy="bot")
-    ours_pedals = steps_per_second(gym.make("RegQRacing-v0", control="steer_pedals"), args.steps)
-    print(f"RegQRacing-v0 (steer, random):        {ours_sps:9.0f} steps/s")
-    print(f"RegQRacing-v0 (steer_pedals, random): {ours_pedals:9.0f} steps/s")
-    print(f"RegQRacing-v0 (bot drives):           {bot_sps:9.0f} steps/s")
-    ours_reset = reset_ms(ours)
-    print(f"RegQRacing-v0 reset:                  {ours_reset:9.3f} ms")
-    rec.figures.update({"RegQRacing-v0 steps/s (steer, random)": ours_sps,
-                        "RegQRacing-v0 steps/s (steer_pedals, random)": ours_pedals,
-                        "RegQRacing-v0 steps/s (bot drives)": bot_sps,
-                        "RegQRacing-v0 reset, ms": ours_reset})
     try:
         peer = gym.make("CarRacing-v3")
     except Exception as exc:  # box2d missing: report ours alone
         print(f"CarRacing-v3 unavailable ({type(exc).__name__}: {exc}); "
               "install the bench extra: pip install -e '.[bench]'")
-        rec.save()
-        return
-    peer_sps = steps_per_second(peer, args.peer_steps)
-    print(f"CarRacing-v3 (random):                {peer_sps:9.0f} steps/s")
-    print(f"CarRacing-v3 reset:                   {reset_ms(peer, 5):9.3f} ms")
-    print(f"ratio RegQRacing-v0 / CarRacing-v3:   {ours_sps / peer_sps:9.1f}x")
-    rec.figures.update({"CarRacing-v3 steps/s (random)": peer_sps,
-                        "ratio RegQRacing-v0 / CarRacing-v3": ours_sps / peer_sps})
+        peer = None
+    contenders = {
+        "RegQRacing-v0 steps/s (steer, random)": (gym.make("RegQRacing-v0"), "random", args.steps),
+        "RegQRacing-v0 steps/s (steer_pedals, random)": (
+            gym.make("RegQRacing-v0", control="steer_pedals"), "random", args.steps),
+        "RegQRacing-v0 steps/s (bot drives)": (gym.make("RegQRacing-v0"), "bot", args.steps),
+    }
+    if peer is not None:
+        contenders["CarRacing-v3 steps/s (random)"] = (peer, "random", args.peer_steps)
+    sps: dict[str, list[float]] = {k: [] for k in contenders}
+    for r in range(args.repeats):
+        for name, (env, policy, steps) in contenders.items():
+            sps[name].append(steps_per_second(env, steps, policy, args.warmup))
+            print(f"  trial {r + 1}: {name:46s} {sps[name][-1]:9.0f}", flush=True)
+    for name, values in sps.items():
+        med = statistics.median(values)
+        print(f"{name:46s} median {med:9.0f}  min {min(values):9.0f}")
+        rec.add(name, med)
+    ours = contenders["RegQRacing-v0 steps/s (steer, random)"][0]
+    rec.add("RegQRacing-v0 reset, ms", reset_ms(ours))
+    print(f"RegQRacing-v0 reset: {rec.figures['RegQRacing-v0 reset, ms']:.3f} ms")
+    if peer is not None:
+        ratio = (statistics.median(sps["RegQRacing-v0 steps/s (steer, random)"])
+                 / statistics.median(sps["CarRacing-v3 steps/s (random)"]))
+        rec.add("CarRacing-v3 reset, ms", reset_ms(peer, 5))
+        rec.add("ratio RegQRacing-v0 / CarRacing-v3 (medians)", ratio)
+        print(f"ratio RegQRacing-v0 / CarRacing-v3 (medians): {ratio:.1f}x")
+        np.testing.assert_array_equal(ours.observation_space.shape, peer.observation_space.shape)
+    rec.figures.update(steps=args.steps, peer_steps=args.peer_steps, repeats=args.repeats)
     rec.save()
-    np.testing.assert_array_equal(ours.observation_space.shape, peer.observation_space.shape)
 
 
 if __name__ == "__main__":
