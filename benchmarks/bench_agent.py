@@ -1,49 +1,54 @@
-"""Training throughput of the racing agent (Algorithm 1) on this machine.
+"""Training throughput of the racing agent (Algorithm 1) in float32 and bfloat16, in one run.
 
-    python benchmarks/bench_agent.py [--threads 2] [--hidden 2002]
+    python benchmarks/bench_agent.py [--threads 2] [--hidden 2002] [--repeats 2]
 
-Prints: feature-network images/s (batch 1, 5 and 32, frozen, channels_last), fine-tuning
-images/s (batch 32), critic and actor Adam updates/s at batch 64 with the given widths (Table I:
-2002 / 2005), env steps/s of lockstep test episodes (5 envs, features + actor per step), the
-feature buffer's bytes per step and the paper preset's buffer size, and the peak RSS.
+For each precision (``fp32``; ``bf16``: autocast with float32 master weights, see
+``regq_agent.precision``), alternated ``--repeats`` times: feature-network images/s (frozen,
+batch 1, 5 and 32; fine-tuning at batch 32), ms per critic and per actor Adam step at batch 64
+with the given widths (Table I: 2002 / 2005), env steps/s of lockstep test episodes (5 envs,
+features + actor per step). Each figure is the median over the repeats, after one untimed call.
+Also the feature buffer's bytes per step, the paper preset's buffer size and the peak RSS.
 """
 
 from __future__ import annotations
 
 import argparse
+import copy
 import resource
+import statistics
 import time
+from collections.abc import Callable
 
 import numpy as np
 import torch
 from common import Recorder  # benchmarks/common.py (the script's folder is on sys.path)
 
-from regq_agent.buffer import FeatureReplayBuffer
 from regq_agent.losses import supervised_loss
 from regq_agent.networks import Actor, Critic
+from regq_agent.precision import cpu_has_bf16, set_precision
 from regq_agent.racing.config import PRESETS
 from regq_agent.racing.features import FeatureNet
 from regq_agent.racing.greedy import make_env, run_test_episodes, update_actor, update_critic
+from regq_agent.racing.replay import FeatureReplayBuffer
+
+PRECISIONS = ("fp32", "bf16")
 
 
-def rate(fn, n: int, per_call: int = 1) -> float:
+def seconds(fn: Callable[[], object], n: int) -> float:
+    """Mean wall-clock seconds of ``fn`` over ``n`` calls, after one untimed call."""
     fn()
     start = time.perf_counter()
     for _ in range(n):
         fn()
-    return n * per_call / (time.perf_counter() - start)
+    return (time.perf_counter() - start) / n
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--threads", type=int, default=2)
-    parser.add_argument("--hidden", type=int, default=2002, help="actor width (critic +3)")
-    parser.add_argument("--episode-steps", type=int, default=200)
-    args = parser.parse_args()
-    torch.set_num_threads(args.threads)
-    frames = np.random.default_rng(0).integers(0, 256, (32, 96, 96, 3), dtype=np.uint8)
-
-    net = FeatureNet(1)
+def measure(prec: str, args: argparse.Namespace, frames: np.ndarray,
+            buffer: FeatureReplayBuffer) -> dict[str, float]:
+    """One round of every figure at precision ``prec``."""
+    out: dict[str, float] = {}
+    torch.manual_seed(0)
+    net = set_precision(FeatureNet(1), prec)
     opt = torch.optim.SGD(net.parameters(), lr=1e-4, momentum=0.9)
 
     def finetune() -> None:
@@ -52,48 +57,67 @@ def main() -> None:
         loss.backward()
         opt.step()
 
-    rec = Recorder("agent")
-    r = rate(finetune, 3, 32)
-    rec.add("feature fine-tuning, images/s (batch 32)", r)
-    print(f"feature fine-tuning (batch 32): {r:8.1f} images/s")
+    out["feature fine-tuning, images/s (batch 32)"] = 32 / seconds(finetune, 3)
     net.freeze()
     for b in (1, 5, 32):
-        r = rate(lambda b=b: net.features(frames[:b]), max(3, 64 // b), b)
-        rec.add(f"features, frozen, images/s (batch {b})", r)
-        print(f"features, frozen, batch {b:2d}:     {r:8.1f} images/s")
+        out[f"features, frozen, images/s (batch {b})"] = b / seconds(
+            lambda b=b: net.features(frames[:b]), max(3, 64 // b))
 
-    cfg = PRESETS["cpu"]
+    cfg = PRESETS["cpu"].replace(n_gd_update_critic=args.updates,
+                                 n_gd_update_actor=args.updates, batch_size=64)
+    actor = set_precision(Actor(1001, 1, (args.hidden, args.hidden)), prec)
+    critic = set_precision(Critic(1001, 1, (args.hidden + 3, args.hidden + 3)), prec)
+    gen = torch.Generator().manual_seed(0)
+    c_opt = torch.optim.Adam(critic.parameters(), lr=1e-5, fused=True)
+    a_opt = torch.optim.Adam(actor.parameters(), lr=1e-4, fused=True)
+    acting = copy.deepcopy(actor)
+    out[f"critic step, ms (batch 64, width {args.hidden + 3})"] = 1000 * seconds(
+        lambda: update_critic(cfg, critic, acting, buffer, c_opt, gen), 1) / args.updates
+    out[f"actor step, ms (batch 64, width {args.hidden})"] = 1000 * seconds(
+        lambda: update_actor(cfg, actor, critic, buffer, a_opt, gen), 1) / args.updates
+
+    ep_cfg = PRESETS["cpu"].replace(l_testing_episodes=args.episode_steps)
+    envs = [make_env(ep_cfg) for _ in range(ep_cfg.n_testing_episodes)]
+    scratch = FeatureReplayBuffer(10 * args.episode_steps, 1001, 1)
+    steps = ep_cfg.l_testing_episodes * len(envs)
+    out[f"test episodes, env steps/s ({len(envs)} envs in lockstep)"] = steps / seconds(
+        lambda: run_test_episodes(ep_cfg, envs, net, actor, scratch, epoch=0), 1)
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--hidden", type=int, default=2002, help="actor width (critic +3)")
+    parser.add_argument("--updates", type=int, default=30, help="timed steps per update kind")
+    parser.add_argument("--episode-steps", type=int, default=100)
+    parser.add_argument("--repeats", type=int, default=2, help="rounds per precision")
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    torch.set_flush_denormal(True)  # as the racing trainer does
+    rec = Recorder("agent")
+    rec.info.update(torch_threads=args.threads, cpu_has_bf16=cpu_has_bf16())
+    frames = np.random.default_rng(0).integers(0, 256, (32, 96, 96, 3), dtype=np.uint8)
     buffer = FeatureReplayBuffer(20_000, 1001, 1)
     rng = np.random.default_rng(0)
     buffer.add_episode(rng.normal(size=(5001, 1001)), rng.uniform(-1, 1, (5000, 1)),
                        rng.uniform(-1, 1, (5000, 1)), rng.uniform(0, 40, 5000))
-    actor = Actor(1001, 1, (args.hidden, args.hidden))
-    critic = Critic(1001, 1, (args.hidden + 3, args.hidden + 3))
-    gen = torch.Generator().manual_seed(0)
-    c_opt = torch.optim.Adam(critic.parameters(), lr=1e-5, fused=True)
-    a_opt = torch.optim.Adam(actor.parameters(), lr=1e-4, fused=True)
-    n = 40
-    bench_cfg = cfg.replace(n_gd_update_critic=n, n_gd_update_actor=n, batch_size=64)
-    start = time.perf_counter()
-    update_critic(bench_cfg, critic, actor, buffer, c_opt, gen)
-    r = n / (time.perf_counter() - start)
-    rec.add(f"critic updates/s (batch 64, width {args.hidden + 3})", r)
-    print(f"critic updates (batch 64, width {args.hidden + 3}): {r:8.1f} /s")
-    start = time.perf_counter()
-    update_actor(bench_cfg, actor, critic, buffer, a_opt, gen)
-    r = n / (time.perf_counter() - start)
-    rec.add(f"actor updates/s (batch 64, width {args.hidden})", r)
-    print(f"actor updates  (batch 64, width {args.hidden}): {r:8.1f} /s")
 
-    ep_cfg = cfg.replace(l_testing_episodes=args.episode_steps)
-    envs = [make_env(ep_cfg) for _ in range(ep_cfg.n_testing_episodes)]
-    start = time.perf_counter()
-    run_test_episodes(ep_cfg, envs, net, actor, buffer, epoch=0)
-    steps = ep_cfg.l_testing_episodes * len(envs)
-    r = steps / (time.perf_counter() - start)
-    rec.add(f"test episodes, env steps/s ({len(envs)} envs in lockstep)", r)
-    print(f"test episodes ({len(envs)} envs in lockstep): {r:8.1f} env steps/s")
-
+    rounds: dict[str, list[dict[str, float]]] = {p: [] for p in PRECISIONS}
+    for r in range(args.repeats):
+        for prec in PRECISIONS:
+            rounds[prec].append(measure(prec, args, frames, buffer))
+            print(f"round {r + 1} {prec} done", flush=True)
+    med = {p: {k: statistics.median(x[k] for x in rs) for k in rs[0]}
+           for p, rs in rounds.items()}
+    print(f"\n{'figure':58s} {'fp32':>10s} {'bf16':>10s} {'bf16 gain':>10s}")
+    for key in med["fp32"]:
+        a, b = med["fp32"][key], med["bf16"][key]
+        gain = a / b if "ms" in key else b / a  # > 1: bf16 faster
+        print(f"{key:58s} {a:10.1f} {b:10.1f} {gain:9.2f}x")
+        rec.add(f"{key}, fp32", a)
+        rec.add(f"{key}, bf16", b)
+        rec.add(f"{key}, bf16 speed-up", gain)
     print(f"feature buffer: {buffer.bytes_per_step} bytes per step; paper preset's buffer "
           f"({PRESETS['paper'].replay_capacity} steps): "
           f"{PRESETS['paper'].replay_capacity * buffer.bytes_per_step / 2**20:.0f} MiB")

@@ -22,6 +22,8 @@ from collections.abc import Sequence
 import torch
 from torch import Tensor, nn
 
+from regq_agent.precision import compute
+
 __all__ = [
     "PAPER_ACTOR_HIDDEN",
     "PAPER_CRITIC_HIDDEN",
@@ -105,7 +107,9 @@ class Actor(nn.Module):
         """Action ``(B, d)`` from current and previous frame features, each ``(B, F)``."""
         _check_input("feat", feat, self.feature_dim)
         _check_input("prev_feat", prev_feat, self.feature_dim, feat.shape[0])
-        return torch.tanh(self.net(torch.cat([feat, prev_feat], dim=1)))
+        with compute(self, feat):
+            out = torch.tanh(self.net(torch.cat([feat, prev_feat], dim=1)))
+        return out.float()
 
 
 class Critic(nn.Module):
@@ -147,7 +151,9 @@ class Critic(nn.Module):
         _check_input("action", action, self.action_dim, b)
         _check_input("prev_action", prev_action, self.action_dim, b)
         x = torch.cat([feat, prev_feat, action, prev_action], dim=1)
-        return self.net(x).squeeze(1)
+        with compute(self, feat):
+            out = self.net(x).squeeze(1)
+        return out.float()
 
 
 def _init_output_layer(layer: nn.Linear, limit: float = 3e-3) -> None:

@@ -17,6 +17,7 @@ steering, the latter also in the env's default setting (``gym.make("RegQRacing-v
 
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
 
 import gymnasium as gym
@@ -59,6 +60,7 @@ def episode(env: gym.Env, seed: int, gain: float = 1.0, noise: np.ndarray | None
 
 
 def main() -> None:
+    argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0]).parse_args()
     env = make_env(PRESETS["cpu"], steps=3000)
     bot = float(np.mean([episode(env, s) for s in SEEDS]))
     rows = []

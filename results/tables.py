@@ -9,6 +9,7 @@ Inputs (all in results/): ``mujoco_fig6.csv`` (Fig. 6), every ``racing_*_seed*/`
 
 from __future__ import annotations
 
+import argparse
 import csv
 import json
 from collections import defaultdict
@@ -203,6 +204,7 @@ def efficiency_table(sweep: Path, rows: list[dict], verbose: bool = False) -> st
 
 
 def main() -> None:
+    argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0]).parse_args()
     fig6 = HERE / "mujoco_fig6.csv"
     print("## MuJoCo (Fig. 6)\n")
     print(mujoco_table(fig6) if fig6.exists() else f"({fig6} missing)")

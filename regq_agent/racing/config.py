@@ -47,6 +47,7 @@ from regq_agent.cli import (
     dataclass_from_args,
     option,
 )
+from regq_agent.precision import PRECISIONS
 
 __all__ = [
     "PRESETS",
@@ -78,6 +79,11 @@ class RacingConfig:
     seed: int = _f(0, "seed for torch, numpy and the env")
     torch_threads: int = _f(2, "torch intra-op threads (CPU)")
     device: str = _f("cpu", "torch device for training: 'cpu', 'cuda' or 'auto'")
+    precision: str = _f(
+        "fp32", "matmul precision of the feature network, actor and critic (not in the paper): "
+        "fp32; bf16 (autocast: bfloat16 matmuls and convolutions, float32 weights, gradients "
+        "and optimizer state); auto (bf16 where the CPU has AMX-BF16 or AVX512-BF16)"
+    )
 
     # --- environment -------------------------------------------------------------------------
     track: str = _f("default", "track name in assets/tracks or path to a track file")
@@ -270,6 +276,9 @@ class RacingConfig:
                 problems.append(f"{name} must be one or more ints >= 1, got {v!r}")
         if self.device not in ("cpu", "cuda", "auto") and not self.device.startswith("cuda:"):
             problems.append(f"device must be 'cpu', 'cuda[:N]' or 'auto', got {self.device!r}")
+        if self.precision not in PRECISIONS:
+            problems.append(f"precision must be one of {', '.join(PRECISIONS)}, "
+                            f"got {self.precision!r}")
         if problems:
             raise ValueError("invalid RacingConfig: " + "; ".join(problems))
 

@@ -16,6 +16,7 @@ import torch
 
 from regq_agent.checkpoint import load_checkpoint
 from regq_agent.networks import Actor
+from regq_agent.precision import set_precision
 from regq_agent.racing.config import RacingConfig, from_dict
 from regq_agent.racing.features import FeatureNet
 from regq_agent.racing.greedy import CHECKPOINT, make_env
@@ -35,6 +36,8 @@ def load_policy(run: Path) -> tuple[RacingConfig, FeatureNet, Actor, str]:
     actor = Actor(cfg.feature_dim, 1, cfg.actor_hidden)
     actor.load_state_dict(ck.get("acting_actor") or ck["actor"])  # the actor the tests drove
     actor.eval()
+    for module in (net, actor):
+        set_precision(module, cfg.precision)  # evaluated as it was trained
     return cfg, net, actor, stage
 
 

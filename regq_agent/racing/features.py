@@ -38,6 +38,8 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from regq_agent.precision import compute
+
 __all__ = [
     "NUM_LOGITS",
     "FeatureNet",
@@ -356,7 +358,9 @@ class FeatureNet(nn.Module):
         """Control for single frames: ``(B, H, W, 3)`` uint8 or ``(B, 3, H, W)`` float
         -> ``(B, action_dim)`` in ``(-1, 1)``."""
         x = preprocess_images(images, self.input_size, device=self.head.weight.device)
-        return torch.tanh(self.head(self._features_from_input(x)))
+        with compute(self, x):
+            out = torch.tanh(self.head(self._features_from_input(x)))
+        return out.float()
 
     def features(self, images: Tensor | np.ndarray, batch_size: int = 64) -> Tensor:
         """Feature-layer output for a batch of frames, ``(B, feature_dim)`` float32.
@@ -373,7 +377,8 @@ class FeatureNet(nn.Module):
             for start in range(0, max(n, 1), batch_size):
                 part = images[start : start + batch_size] if images.ndim == 4 else images
                 x = preprocess_images(part, self.input_size, device=device)
-                chunks.append(self._features_from_input(x))
+                with compute(self, x):
+                    chunks.append(self._features_from_input(x).float())
         return torch.cat(chunks, 0)
 
     # ------------------------------------------------------------------ state

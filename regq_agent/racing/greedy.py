@@ -38,6 +38,7 @@ import regq_agent.racing.diagnostics as diag
 from regq_agent.checkpoint import load_checkpoint, save_checkpoint
 from regq_agent.cli import UsageError
 from regq_agent.networks import Actor, Critic
+from regq_agent.precision import set_precision
 from regq_agent.provenance import run_record
 from regq_agent.racing.config import RacingConfig, check_compatible, from_dict, to_dict
 from regq_agent.racing.data import (
@@ -156,6 +157,8 @@ class Run:
         self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=cfg.critic_lr,
                                            fused=True)
         self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.actor_lr, fused=True)
+        for module in (self.net, self.actor, self.critic):
+            set_precision(module, cfg.precision)
         self.buffer = FeatureReplayBuffer(cfg.replay_capacity, cfg.feature_dim, 1,
                                           device=device)
         self.gen = torch.Generator().manual_seed(cfg.seed)
