@@ -47,6 +47,7 @@ from regq_agent.cli import (
     dataclass_from_args,
     option,
 )
+from regq_agent.peers import METHODS
 from regq_agent.precision import PRECISIONS
 
 __all__ = [
@@ -190,6 +191,13 @@ class RacingConfig:
     critic_layer_norm: bool = _f(
         False, "layer normalisation after each hidden layer of the critic (a deviation)"
     )
+    method: str = _f(
+        "regq", "the actor's learning rule: regq (the paper's eq. (4)), or a peer method on the "
+        "same labels, critic and budget (regq_agent.peers): dagger (regression on the "
+        "aggregated labelled states, no critic), td3bc, qfilter (BC weight alpha), ibrl "
+        "(the frozen pretrained actor proposes beside the RL actor; the critic picks)"
+    )
+    td3bc_lambda: float = _f(2.5, "TD3+BC's lambda (Fujimoto and Gu 2021: 2.5)")
     batch_size: int = _f(64, "replay samples per critic/actor step (not in the paper)")
     replay_capacity: int = _f(100_000, "replay buffer capacity in steps (not in the paper)")
 
@@ -248,6 +256,8 @@ class RacingConfig:
                 problems.append(f"{name} must be an int >= 0, got {v!r}")
         if self.rho_form not in RHO_FORMS:
             problems.append(f"rho_form must be one of {RHO_FORMS}, got {self.rho_form!r}")
+        if self.method not in METHODS:
+            problems.append(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
         if self.weight_form not in WEIGHT_FORMS:
             problems.append(f"weight_form must be one of {WEIGHT_FORMS}, got "
                             f"{self.weight_form!r}")
@@ -258,7 +268,7 @@ class RacingConfig:
         if not isinstance(self.rl_soft_update, int | float) or not 0 < self.rl_soft_update <= 1:
             problems.append(f"rl_soft_update must be in (0, 1], got {self.rl_soft_update!r}")
         for name in ("alpha", "dataset_steer_noise", "dataset_noise_corr_s", "boundary_weight",
-                     "explore_steer_noise"):
+                     "explore_steer_noise", "td3bc_lambda"):
             v = getattr(self, name)
             if not isinstance(v, int | float) or not v >= 0:
                 problems.append(f"{name} must be >= 0, got {v!r}")
@@ -463,7 +473,8 @@ def parse_config(argv: Sequence[str] | None = None) -> RacingConfig:
 #: config fields read only by the RL stage's options (free to differ under --init-from)
 RL_OPTIONS = ("rho_form", "weight_form", "boundary_weight", "critic_warmup_steps",
               "actor_dataset_share", "actor_lr_warmup_steps", "rl_soft_update",
-              "explore_episodes", "explore_steer_noise", "critic_layer_norm")
+              "explore_episodes", "explore_steer_noise", "critic_layer_norm", "method",
+              "td3bc_lambda")
 
 
 def check_compatible(cfg: RacingConfig, other: RacingConfig, source: object,

@@ -17,7 +17,8 @@ from torch import Tensor
 from tqdm import tqdm
 
 import regq_agent.racing.diagnostics as diag
-from regq_agent.networks import Actor
+from regq_agent.networks import Actor, Critic
+from regq_agent.peers import ibrl_select
 from regq_agent.racing.config import RacingConfig
 from regq_agent.racing.features import FeatureNet
 from regq_agent.racing.replay import FeatureReplayBuffer
@@ -160,6 +161,29 @@ class TestRound:
     explore_steps: int  #: environment steps of the exploration episodes
     mean_abs_action: float  #: mean |action| the test episodes drove
     mean_abs_ref: float  #: the bot's mean |reference action| on the same states
+    il_share: float = math.nan  #: ibrl: share of steps that drove the proposer's action
+
+
+class ProposalChooser:
+    """IBRL's acting rule (:func:`regq_agent.peers.ibrl_select`): the frozen ``proposer``'s
+    action replaces the actor's where ``critic`` rates it higher. ``il_steps`` / ``steps``
+    count how often it did."""
+
+    def __init__(self, critic: Critic, proposer: Actor) -> None:
+        self.critic, self.proposer = critic, proposer
+        self.il_steps = self.steps = 0
+
+    def __call__(self, feat: Tensor, prev_feat: Tensor, a_rl: Tensor,
+                 prev_action: Tensor | None) -> Tensor:
+        """Actions ``(N, d)``; ``prev_action`` ``None`` at an episode's first step (then each
+        proposal is its own previous action, as in the replay)."""
+        a_il = self.proposer(feat, prev_feat)
+        q_rl = self.critic(feat, prev_feat, a_rl, a_rl if prev_action is None else prev_action)
+        q_il = self.critic(feat, prev_feat, a_il, a_il if prev_action is None else prev_action)
+        chosen, il_wins = ibrl_select(q_rl, q_il, a_rl, a_il)
+        self.il_steps += int(il_wins.sum())
+        self.steps += il_wins.numel()
+        return chosen
 
 
 class LockstepActor:
@@ -170,9 +194,9 @@ class LockstepActor:
     ``(steps, N, d)`` is added to the actor's action (clipped to [-1, 1]) where non-zero.
     """
 
-    def __init__(self, net: FeatureNet, actor: Actor, steps: int, noise: NDArray[np.float32]
-                 ) -> None:
-        self.net, self.actor, self.noise = net, actor, noise
+    def __init__(self, net: FeatureNet, actor: Actor, steps: int, noise: NDArray[np.float32],
+                 chooser: ProposalChooser | None = None) -> None:
+        self.net, self.actor, self.noise, self.chooser = net, actor, noise, chooser
         n, d = noise.shape[1], noise.shape[2]
         self.noisy = bool(np.any(noise))
         self.actions = np.empty((steps, n, d), dtype=np.float32)
@@ -190,7 +214,11 @@ class LockstepActor:
                                      dtype=torch.float16)
             self.feats[0] = self._feat.cpu()
         with torch.no_grad():
-            a = self.actor(self._feat, self._prev).cpu().numpy()
+            a_t = self.actor(self._feat, self._prev)
+            if self.chooser is not None:
+                prev_a = None if t == 0 else torch.from_numpy(self.actions[t - 1])
+                a_t = self.chooser(self._feat, self._prev, a_t, prev_a)
+            a = a_t.cpu().numpy()
         a = np.clip(a + self.noise[t], -1.0, 1.0) if self.noisy else a
         self.actions[t] = a
         self.ref_actions[t] = np.stack([i["reference_action"] for i in infos])
@@ -207,13 +235,14 @@ class LockstepActor:
 
 def run_test_episodes(
     cfg: RacingConfig, envs: list[gym.Env], net: FeatureNet, actor: Actor,
-    buffer: FeatureReplayBuffer | None, epoch: int,
+    buffer: FeatureReplayBuffer | None, epoch: int, chooser: ProposalChooser | None = None,
 ) -> TestRound:
     """The epoch's episodes in lockstep; each is stored in the buffer as it ends.
 
     The first ``n_testing_episodes`` envs drive the actor deterministically (the test
     episodes); the others (``explore_episodes``) add Ornstein-Uhlenbeck noise of std
-    ``explore_steer_noise`` to its steering and only feed the replay.
+    ``explore_steer_noise`` to its steering and only feed the replay. With ``chooser``
+    (method ``ibrl``) every action is the better-rated of the actor's and the proposer's.
     """
     n, steps = len(envs), cfg.l_testing_episodes
     n_test = cfg.n_testing_episodes
@@ -225,7 +254,7 @@ def run_test_episodes(
         for k in range(n_test, n):
             noise[:, k] = steering_noise(rng, steps, d, cfg.explore_steer_noise,
                                          cfg.dataset_noise_corr_s)
-    driver = LockstepActor(net, actor, steps, noise)
+    driver = LockstepActor(net, actor, steps, noise, chooser)
     actor.eval()
     records = run_lockstep(envs, driver, seeds, steps, on_step=driver.on_step,
                            desc=f"epoch {epoch} test episodes")
@@ -240,7 +269,8 @@ def run_test_episodes(
                                          rec.recoveries, rec.laps))
     return TestRound(results, (n - n_test) * steps,
                      float(np.abs(driver.actions[:, :n_test]).mean()),
-                     float(np.abs(driver.ref_actions[:, :n_test]).mean()))
+                     float(np.abs(driver.ref_actions[:, :n_test]).mean()),
+                     chooser.il_steps / max(1, chooser.steps) if chooser else math.nan)
 
 
 @dataclass(frozen=True)

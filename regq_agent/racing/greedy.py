@@ -44,6 +44,7 @@ from regq_agent.racing.config import RacingConfig, check_compatible, from_dict, 
 from regq_agent.racing.data import (
     LabelledDataset,
     LockstepActor,
+    ProposalChooser,
     TestRound,
     add_dataset_to_replay,
     collect_dataset,
@@ -164,6 +165,7 @@ class Run:
         self.gen = torch.Generator().manual_seed(cfg.seed)
         self.state = RunState()
         self.acting = self.actor
+        self.proposer: Actor | None = None  # ibrl: the frozen pretrained actor
 
     def restore(self, source: Path, same_run: bool) -> None:
         """Load a checkpoint: this run's own (resume) or another run's pretrained actor."""
@@ -181,6 +183,8 @@ class Run:
             self.actor_opt.load_state_dict(ck["actor_opt"])
             self.buffer.load_state_dict(ck["buffer"])
             self.gen.set_state(ck["gen"])
+            if ck.get("proposer") is not None:
+                self.start_proposer(ck["proposer"])
             return
         if self.state.stage != "pretrain":
             raise UsageError(f"{source} is at stage {self.state.stage!r}; --init-from needs a "
@@ -196,6 +200,17 @@ class Run:
         if self.acting is not self.actor and saved is not None:
             self.acting.load_state_dict(saved)
 
+    def start_proposer(self, saved: dict[str, Tensor] | None = None) -> None:
+        """Method ``ibrl``: freeze a copy of the actor as it is now (the pretrained one) as
+        the proposer, or load a saved one."""
+        self.proposer = copy.deepcopy(self.actor).eval().requires_grad_(False)
+        if saved is not None:
+            self.proposer.load_state_dict(saved)
+
+    def chooser(self) -> ProposalChooser | None:
+        """Method ``ibrl``'s acting rule, else ``None``."""
+        return None if self.proposer is None else ProposalChooser(self.critic, self.proposer)
+
     def checkpoint(self, stage: str) -> None:
         """Save everything atomically to ``checkpoint.pt``, marking ``stage`` finished."""
         self.state.stage = stage
@@ -206,6 +221,7 @@ class Run:
             "acting_actor": self.acting.state_dict() if self.acting is not self.actor else None,
             "critic_opt": self.critic_opt.state_dict(), "actor_opt": self.actor_opt.state_dict(),
             "buffer": self.buffer.state_dict(), "gen": self.gen.get_state(),
+            "proposer": None if self.proposer is None else self.proposer.state_dict(),
         }, self.out / CHECKPOINT)
 
     def publish(self) -> dict[str, Any]:
@@ -261,6 +277,8 @@ def train(cfg: RacingConfig, out: Path, resume: bool = False,
     if cfg.dataset_in_replay and run.state.dataset_in_replay is None:
         stage_dataset_in_replay(run)
     dataset = data or dataset_features(cfg, run.net, out, init_from)
+    if cfg.method == "ibrl" and run.proposer is None:
+        run.start_proposer()  # before any RL update: the pretrained actor
 
     # ---- 5. greedy epochs: test episodes -> critic updates -> actor updates
     envs = [make_env(cfg) for _ in range(cfg.n_testing_episodes + cfg.explore_episodes)]
@@ -342,7 +360,8 @@ def run_epoch(run: Run, envs: list[gym.Env], dataset: LabelledDataset, epoch: in
     cfg, st = run.cfg, run.state
     t0 = time.perf_counter()
     if st.tested_epoch != epoch:
-        round_ = run_test_episodes(cfg, envs, run.net, run.acting, run.buffer, epoch)
+        round_ = run_test_episodes(cfg, envs, run.net, run.acting, run.buffer, epoch,
+                                   run.chooser())
         st.tests.extend(asdict(r) for r in round_.results)
         st.rounds[epoch] = {k: v for k, v in asdict(round_).items() if k != "results"}
         if st.probe_states is None:  # fixed states for the Q(x, a) plot
@@ -359,12 +378,14 @@ def run_epoch(run: Run, envs: list[gym.Env], dataset: LabelledDataset, epoch: in
     t0 = time.perf_counter()
     entry: dict[str, Any] = {"epoch": epoch, "test_s": t_test, "mean_reward": float(
         np.mean([r.total_reward for r in round_.results]))}
+    if not math.isnan(round_.il_share):
+        entry["ibrl_il_share"] = round_.il_share
     if epoch < cfg.epochs:  # the last round only measures the final actor
         t1 = time.perf_counter()
         warmup = cfg.critic_warmup_steps if epoch == 0 else 0
         entry["critic_loss"] = update_critic(cfg, run.critic, run.acting, run.buffer,
                                              run.critic_opt, run.gen,
-                                             cfg.n_gd_update_critic + warmup)
+                                             cfg.n_gd_update_critic + warmup, run.proposer)
         t2 = time.perf_counter()
         entry.update(update_actor(cfg, run.actor, run.critic, run.buffer, run.actor_opt,
                                   run.gen, dataset, run.acting, epoch * cfg.n_gd_update_actor))

@@ -5,6 +5,8 @@ paper's). ``regq_agent.racing.greedy`` calls them once per epoch."""
 
 from __future__ import annotations
 
+import math
+
 import torch
 from torch import Tensor
 from tqdm import tqdm
@@ -20,6 +22,7 @@ from regq_agent.losses import (
     td_target,
 )
 from regq_agent.networks import Actor, Critic
+from regq_agent.peers import dagger_actor_loss, qfilter_actor_loss, td3bc_actor_loss
 from regq_agent.racing.config import RacingConfig
 from regq_agent.racing.data import LabelledDataset
 from regq_agent.racing.replay import FeatureBatch, FeatureReplayBuffer
@@ -72,10 +75,15 @@ def actor_batch(cfg: RacingConfig, buffer: FeatureReplayBuffer,
 def update_critic(
     cfg: RacingConfig, critic: Critic, actor: Actor, buffer: FeatureReplayBuffer,
     opt: torch.optim.Optimizer, gen: torch.Generator, steps: int | None = None,
+    proposer: Actor | None = None,
 ) -> float:
     """``steps`` (N_GD_UPDATE_CRITIC) Adam steps on (6) plus ``boundary_weight`` times the
     boundary samples' Q(x, t1) = Q(x, t2) = 0; returns the mean loss. ``actor`` is the acting
-    actor (it gives the TD target's next action)."""
+    actor (it gives the TD target's next action). With ``proposer`` (method ``ibrl``) the next
+    action is whichever of the two actors' proposals the critic rates higher. Method
+    ``dagger`` has no critic: no step is taken and the loss is NaN."""
+    if cfg.method == "dagger":
+        return math.nan
     steps = cfg.n_gd_update_critic if steps is None else steps
     boundary = cfg.boundary_augmentation and cfg.boundary_weight > 0
     total = 0.0
@@ -85,6 +93,10 @@ def update_critic(
         with torch.no_grad():
             next_action = actor(b.next_feat, b.next_prev_feat)
             q_next = critic(b.next_feat, b.next_prev_feat, next_action, b.next_prev_action)
+            if proposer is not None:  # ibrl: Q at the better of the two proposals
+                q_il = critic(b.next_feat, b.next_prev_feat,
+                              proposer(b.next_feat, b.next_prev_feat), b.next_prev_action)
+                q_next = torch.maximum(q_next, q_il)
             target = td_target(b.reward * cfg.reward_scale, q_next, cfg.gamma, b.terminated)
         if boundary:
             # ---- one forward pass for the real and the two boundary samples Q(x, t1), Q(x, t2)
@@ -103,6 +115,20 @@ def update_critic(
     return total / max(1, steps)
 
 
+def _actor_objective(cfg: RacingConfig, q_pi: Tensor, q_ref: Tensor, weight: Tensor,
+                     rho_value: Tensor, pi: Tensor, ref: Tensor) -> Tensor:
+    """The scalar the actor step minimises under ``cfg.method`` (see :mod:`regq_agent.peers`)."""
+    if cfg.method == "regq":
+        return regularised_actor_loss(q_pi, weight, rho_value, cfg.alpha)
+    if cfg.method == "dagger":
+        return dagger_actor_loss(pi, ref, rho_value)
+    if cfg.method == "td3bc":
+        return td3bc_actor_loss(q_pi, pi, ref, cfg.td3bc_lambda)
+    if cfg.method == "qfilter":
+        return qfilter_actor_loss(q_pi, q_ref, pi, ref, cfg.alpha)
+    return -q_pi.mean()  # ibrl: the RL actor maximises Q alone
+
+
 def update_actor(
     cfg: RacingConfig, actor: Actor, critic: Critic, buffer: FeatureReplayBuffer,
     opt: torch.optim.Optimizer, gen: torch.Generator, dataset: LabelledDataset | None = None,
@@ -117,7 +143,8 @@ def update_actor(
         step0: actor steps taken before this call (for the lr warm-up).
     """
     critic.requires_grad_(False)
-    need_q_ref = cfg.alpha > 0 and cfg.weight_form != "constant"
+    need_q_ref = cfg.method == "qfilter" or (
+        cfg.method == "regq" and cfg.alpha > 0 and cfg.weight_form != "constant")
     q_sum = reg_sum = 0.0
     for k in tqdm(range(cfg.n_gd_update_actor), desc="actor updates", unit="step", leave=False):
         if cfg.actor_lr_warmup_steps:
@@ -125,13 +152,14 @@ def update_actor(
                 group["lr"] = cfg.actor_lr * min(1.0, (step0 + k + 1) / cfg.actor_lr_warmup_steps)
         b = actor_batch(cfg, buffer, dataset, gen)
         pi = actor(b.feat, b.prev_feat)
-        q_pi = critic(b.feat, b.prev_feat, pi, b.prev_action)
+        q_pi = (critic(b.feat, b.prev_feat, pi, b.prev_action) if cfg.method != "dagger"
+                else torch.zeros(pi.shape[0]))
         with torch.no_grad():  # w(x), a constant
             q_ref = (critic(b.feat, b.prev_feat, b.ref_action, b.prev_action) if need_q_ref
                      else torch.zeros_like(q_pi))
         weight = regulariser_weight(cfg, q_ref)
         rho_value = regulariser_distance(cfg, pi, b.ref_action)
-        loss = regularised_actor_loss(q_pi, weight, rho_value, cfg.alpha)
+        loss = _actor_objective(cfg, q_pi, q_ref, weight, rho_value, pi, b.ref_action)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()

@@ -1,0 +1,109 @@
+"""The peer methods' learning rules against hand-computed values."""
+
+import pytest
+import torch
+
+from regq_agent.peers import dagger_actor_loss, ibrl_select, qfilter_actor_loss, td3bc_actor_loss
+
+
+def test_dagger_is_the_mean_squared_distance():
+    pi, ref = torch.tensor([[0.5], [-0.2]]), torch.tensor([[0.0], [0.2]])
+    assert dagger_actor_loss(pi, ref).item() == pytest.approx((0.25 + 0.16) / 2)
+    assert dagger_actor_loss(pi, ref, torch.tensor([1.0, 3.0])).item() == pytest.approx(2.0)
+
+
+def test_td3bc_normalises_q_by_its_detached_mean_magnitude():
+    q = torch.tensor([2.0, -4.0], requires_grad=True)
+    pi, ref = torch.tensor([[0.5], [0.0]]), torch.tensor([[0.0], [0.5]])
+    loss = td3bc_actor_loss(q, pi, ref, lam=2.5)
+    # -(2.5 / 3) * mean(q) + mse = -(2.5 / 3) * (-1) + (0.25 + 0.25) / 2
+    assert loss.item() == pytest.approx(2.5 / 3 + 0.25)
+    loss.backward()
+    assert q.grad.tolist() == pytest.approx([-(2.5 / 3) / 2] * 2)  # the normaliser is constant
+
+
+def test_qfilter_clones_only_where_the_reference_rates_higher():
+    q_pi = torch.tensor([1.0, 3.0])
+    q_ref = torch.tensor([2.0, 2.0])
+    pi = torch.tensor([[0.5], [0.5]], requires_grad=True)
+    ref = torch.zeros(2, 1)
+    loss = qfilter_actor_loss(q_pi, q_ref, pi, ref, bc_weight=10.0)
+    assert loss.item() == pytest.approx(-2.0 + 10.0 * (0.25 + 0.0) / 2)
+    loss.backward()
+    # d/dpi of 10 * mean(mask * (pi - ref)^2): 10 * 2 * 0.5 / 2 for the filtered-in sample only
+    assert pi.grad.flatten().tolist() == pytest.approx([5.0, 0.0])
+
+
+def test_ibrl_picks_the_proposal_with_the_larger_q_rl_on_ties():
+    q_rl, q_il = torch.tensor([1.0, 3.0, 2.0]), torch.tensor([2.0, 2.0, 2.0])
+    a_rl, a_il = torch.tensor([[0.1], [0.2], [0.3]]), torch.tensor([[-0.1], [-0.2], [-0.3]])
+    chosen, il = ibrl_select(q_rl, q_il, a_rl, a_il)
+    assert chosen.flatten().tolist() == pytest.approx([-0.1, 0.2, 0.3])
+    assert il.tolist() == [True, False, False]
+
+
+def test_shapes_and_weights_are_checked():
+    with pytest.raises(ValueError, match="must match"):
+        dagger_actor_loss(torch.zeros(2, 1), torch.zeros(3, 1))
+    with pytest.raises(ValueError, match="Q values"):
+        td3bc_actor_loss(torch.zeros(3), torch.zeros(2, 1), torch.zeros(2, 1))
+    with pytest.raises(ValueError, match="bc_weight"):
+        qfilter_actor_loss(torch.zeros(2), torch.zeros(2), torch.zeros(2, 1), torch.zeros(2, 1),
+                           -1.0)
+
+
+# ---------------------------------------------------------------- the methods in the trainer
+@pytest.mark.parametrize("method", ["dagger", "td3bc", "qfilter", "ibrl"])
+def test_each_method_trains_a_tiny_run(tmp_path, method):
+    from regq_agent.racing.greedy import train
+    from tests.conftest import TINY
+
+    summary = train(TINY.replace(method=method), tmp_path / "run")
+    assert summary["epochs_tested"] == TINY.epochs + 1
+    log = summary["stages"]["epoch_log"]
+    if method == "dagger":  # no critic
+        assert all(e["critic_loss"] != e["critic_loss"] for e in log if "critic_loss" in e)
+    if method == "ibrl":
+        assert all(0.0 <= e["ibrl_il_share"] <= 1.0 for e in log)
+        ck = torch.load(tmp_path / "run" / "checkpoint.pt", weights_only=False)
+        pre = torch.load(tmp_path / "run" / "pretrained.pt", weights_only=False)
+        for k, v in ck["proposer"].items():  # the proposer stays the pretrained actor
+            assert torch.equal(v, pre["actor"][k])
+
+
+def test_dagger_and_ibrl_change_what_they_claim():
+    """dagger takes no critic step; ibrl's TD target uses the better of the two proposals."""
+    from regq_agent.networks import Actor, Critic
+    from regq_agent.racing.replay import FeatureReplayBuffer
+    from regq_agent.racing.updates import update_critic
+    from tests.conftest import TINY
+
+    torch.manual_seed(0)
+    f = TINY.feature_dim
+    buf = FeatureReplayBuffer(100, f, 1)
+    buf.add_episode(torch.rand(21, f).numpy(), torch.rand(20, 1).numpy() * 2 - 1,
+                    torch.zeros(20, 1).numpy(), torch.ones(20).numpy())
+    critic, actor = Critic(f, 1, (16,)), Actor(f, 1, (16,))
+    before = [p.clone() for p in critic.parameters()]
+    opt = torch.optim.Adam(critic.parameters(), lr=1e-3)
+    loss = update_critic(TINY.replace(method="dagger"), critic, actor, buf, opt,
+                         torch.Generator().manual_seed(0), 5)
+    assert loss != loss and all(torch.equal(a, b) for a, b in zip(before, critic.parameters(),
+                                                                      strict=True))
+
+    # a proposer the critic rates far higher raises every TD target, so the loss differs
+    class Better(torch.nn.Module):
+        def forward(self, feat, prev):
+            return torch.ones(feat.shape[0], 1)
+
+    cfg = TINY.replace(method="ibrl", boundary_weight=0.0, n_gd_update_critic=1)
+    losses = []
+    for proposer in (None, Better()):
+        c = Critic(f, 1, (16,))
+        c.load_state_dict(critic.state_dict())
+        with torch.no_grad():  # make Q grow with the action
+            c.net[0].weight[:, 2 * f] = 5.0
+            c.net[2].weight.abs_()
+        losses.append(update_critic(cfg, c, actor, buf, torch.optim.SGD(c.parameters(), lr=0.0),
+                                    torch.Generator().manual_seed(1), 1, proposer))
+    assert losses[0] != losses[1]
