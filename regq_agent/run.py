@@ -7,6 +7,7 @@
     python -m regq_agent.run mujoco --env HalfCheetah-v5 --alpha 0.1 --steps 20000 --out runs/m
     python -m regq_agent.run mujoco --help
     python -m regq_agent.run sweep --alphas 100 0.25 0.1 0.05 0.01 0 --seeds 0 1 --jobs 2
+    python -m regq_agent.run peers --methods regq dagger td3bc qfilter ibrl --seeds 0 1 2
 
 ``racing`` runs Algorithm 1 end to end (bot baseline, dataset, feature fine-tuning, actor
 pretraining, regularised epochs) into a run folder holding ``config.json``, ``metrics.csv``,
@@ -24,7 +25,7 @@ from pathlib import Path
 from regq_agent.cli import Parser, UsageError, run_command
 from regq_agent.racing.config import build_parser, config_from_args
 
-COMMANDS = ("racing", "evaluate", "mujoco", "sweep", "sac")
+COMMANDS = ("racing", "evaluate", "mujoco", "sweep", "peers", "sac")
 
 
 def racing_parser(parser: argparse.ArgumentParser) -> None:
@@ -54,6 +55,10 @@ def _main(argv: Sequence[str] | None = None) -> int:
         from regq_agent.experiments.sweep import main as sweep_main
 
         return sweep_main(argv[1:])
+    if argv[0] == "peers":
+        from regq_agent.experiments.peers import main as peers_main
+
+        return peers_main(argv[1:])
     if argv[0] == "sac":
         from regq_agent.racing.sac import main as sac_main
 
@@ -75,6 +80,8 @@ def _main(argv: Sequence[str] | None = None) -> int:
     ev.add_argument("--video", type=Path, default=None, help="MP4 of the first episode")
     sub.add_parser("mujoco", help="regularised DDPG on a MuJoCo task (see `mujoco --help`)")
     sub.add_parser("sweep", help="the alpha x seed sweep of Table III (see `sweep --help`)")
+    sub.add_parser("peers", help="DAgger, TD3+BC, Q-filter, IBRL beside ours on the same labels "
+                   "(see `peers --help`)")
     sub.add_parser("sac", help="pure RL baseline: SB3 SAC from pixels (see `sac --help`)")
     args = parser.parse_args(argv)
 

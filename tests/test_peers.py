@@ -53,7 +53,9 @@ def test_shapes_and_weights_are_checked():
 
 
 # ---------------------------------------------------------------- the methods in the trainer
-@pytest.mark.parametrize("method", ["dagger", "td3bc", "qfilter", "ibrl"])
+@pytest.mark.parametrize("method", [
+    pytest.param("dagger", marks=pytest.mark.slow), pytest.param("td3bc", marks=pytest.mark.slow),
+    pytest.param("qfilter", marks=pytest.mark.slow), "ibrl"])
 def test_each_method_trains_a_tiny_run(tmp_path, method):
     from regq_agent.racing.greedy import train
     from tests.conftest import TINY
@@ -107,3 +109,51 @@ def test_dagger_and_ibrl_change_what_they_claim():
         losses.append(update_critic(cfg, c, actor, buf, torch.optim.SGD(c.parameters(), lr=0.0),
                                     torch.Generator().manual_seed(1), 1, proposer))
     assert losses[0] != losses[1]
+
+
+def _peers_table(tmp_path, methods, tracks):
+    import csv
+
+    from regq_agent.experiments.peers import COLUMNS, peers
+    from tests.conftest import TINY
+
+    out = tmp_path / "peers"
+    rows = peers(TINY, methods, [0], out, workers=1, tracks=tracks)
+    with (out / "racing_peers.csv").open() as f:
+        table = list(csv.DictReader(f))
+    assert tuple(table[0]) == COLUMNS and len(table) == len(rows)
+    assert (out / "racing_peers.png").exists()
+    return out, table
+
+
+def test_peers_runner_writes_one_row_per_method_seed_epoch_and_track(tmp_path):
+    from tests.conftest import TINY
+
+    out, table = _peers_table(tmp_path, ["dagger"], ["technical"])
+    default = [r for r in table if r["track"] == TINY.track]
+    assert [int(r["epoch"]) for r in default] == list(range(TINY.epochs + 1))
+    per_round = TINY.n_testing_episodes * TINY.l_testing_episodes
+    assert [int(r["samples"]) for r in default] == [e * per_round for e in range(3)]
+    held = [r for r in table if r["track"] == "technical"]
+    assert len(held) == 1 and int(held[0]["epoch"]) == TINY.epochs
+    assert all(float(r["pct_bot_mean"]) == float(r["pct_bot_mean"]) for r in table)  # finite
+    ck = out / "seed0" / "peer_dagger" / "checkpoint.pt"
+    stamp = ck.stat().st_mtime_ns
+    _peers_table(tmp_path, ["dagger"], ["technical"])  # finished: nothing reruns
+    assert ck.stat().st_mtime_ns == stamp
+
+
+@pytest.mark.slow
+def test_peers_runner_with_regq_and_ibrl_on_both_held_out_tracks(tmp_path):
+    _, table = _peers_table(tmp_path, ["regq", "ibrl"], ["technical", "flowing"])
+    assert {(r["method"], r["track"]) for r in table} >= {
+        ("regq", "technical"), ("regq", "flowing"), ("ibrl", "technical"), ("ibrl", "flowing")}
+
+
+def test_peers_cli_refuses_an_unknown_method(capsys):
+    from regq_agent.run import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(["peers", "--methods", "sarsa"])
+    assert exc.value.code == 2
+    assert "invalid choice: 'sarsa'" in capsys.readouterr().err

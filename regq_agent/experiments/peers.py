@@ -1,0 +1,217 @@
+"""The peer comparison: every method of :mod:`regq_agent.peers` in the same racing trainer.
+
+    python -m regq_agent.run peers --methods regq dagger td3bc qfilter ibrl --seeds 0 1 2 \
+        --epochs 2 --out runs/peers --table results/racing_peers.csv --jobs 2
+
+Each (method, seed) trial starts its epochs from the seed's shared pretrained actor (the
+sweep's layout: ``<out>/seed<S>/pretrained``) into ``<out>/seed<S>/peer_<method>``. Features,
+networks, test episodes, samples and update counts are the base config's for every method:
+only the learning rule differs. A finished trial is skipped, an unfinished one resumes.
+
+After its epochs each trial's final actor drives the same test protocol on the held-out tracks
+(``--tracks``, default ``technical flowing``), beside the bot on the same episode seeds; the
+result is cached in the trial folder (``tracks.json``).
+
+The table (one row per method x seed x epoch on the training track, plus one per method x
+seed x held-out track at the last epoch) has columns ``method, seed, epoch, samples, track,
+mean_return, pct_bot_mean, recoveries``; ``samples`` counts the env steps collected before the
+actor that drove the row was trained (epoch 0: none, the shared pretrained actor). The plot
+shows % of the bot's mean against samples, the mean over seeds with a band of +- one std.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections import defaultdict
+from collections.abc import Sequence
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from regq_agent.cli import Parser, UsageError
+from regq_agent.experiments import sweep as sw
+from regq_agent.experiments.trials import run_trials
+from regq_agent.peers import METHODS
+from regq_agent.racing.config import PRESETS, RacingConfig, add_config_arguments, config_from_args
+from regq_envs.atomic import write_csv, write_json
+
+COLUMNS = ("method", "seed", "epoch", "samples", "track", "mean_return", "pct_bot_mean",
+           "recoveries")
+HELD_OUT = ("technical", "flowing")
+TRACKS_FILE = "tracks.json"
+
+
+def trial_name(cfg: RacingConfig) -> str:
+    """The trial folder's name, ``peer_<method>``."""
+    return f"peer_{cfg.method}"
+
+
+def run_peer(cfg: RacingConfig, out: Path) -> str:
+    """One (method, seed) trial: its epochs (resumable), then the held-out tracks."""
+    run = Path(sw.run_trial(cfg, out, trial_name(cfg)))
+    return str(run)
+
+
+def run_tracks(run: str, tracks: Sequence[str], threads: int) -> str:
+    """Drive the final actor of ``run`` on ``tracks`` (cached in ``tracks.json``)."""
+    import torch
+
+    from regq_agent.racing.data import episode_seed, make_env, run_test_episodes
+    from regq_agent.racing.greedy import CHECKPOINT, Run
+    from regq_agent.racing.results import EpisodeResult
+    from regq_envs.rollout import reference_policy, run_episode
+
+    path = Path(run) / TRACKS_FILE
+    done = json.loads(path.read_text()) if path.exists() else {}
+    todo = [t for t in tracks if t not in done]
+    if not todo:
+        return run
+    torch.set_num_threads(threads)
+    from regq_agent.checkpoint import load_checkpoint
+
+    cfg = RacingConfig.from_dict(load_checkpoint(Path(run) / CHECKPOINT)["config"])
+    state = Run(cfg, Path(run))
+    state.restore(Path(run) / CHECKPOINT, same_run=True)
+    epoch = state.state.epoch - 1  # the last tested epoch: its actor is the final one
+    for track in todo:
+        tcfg = cfg.replace(track=track)
+        envs = [make_env(tcfg) for _ in range(cfg.n_testing_episodes)]
+        round_ = run_test_episodes(tcfg.replace(explore_episodes=0), envs, state.net,
+                                   state.acting, None, epoch, state.chooser())
+        bot = [run_episode(envs[0], reference_policy, episode_seed(tcfg, epoch, k))
+               for k in range(cfg.n_testing_episodes)]
+        done[track] = {"epoch": epoch,
+                       "actor": [asdict(r) for r in round_.results],
+                       "bot": [asdict(EpisodeResult(-1, k, b.seed, b.total_reward, b.steps,
+                                                    b.recoveries, b.laps))
+                               for k, b in enumerate(bot)]}
+        write_json(path, done)
+    return run
+
+
+def peers(base: RacingConfig, methods: Sequence[str], seeds: Sequence[int], out: Path,
+          workers: int = 1, ray_address: str | None = None, table: Path | None = None,
+          tracks: Sequence[str] = HELD_OUT) -> list[dict[str, Any]]:
+    """Run every (method, seed) trial and its held-out tracks, then write the table and plot."""
+    unknown = sorted(set(methods) - set(METHODS))
+    if unknown:
+        raise UsageError(f"unknown methods {unknown}; known: {', '.join(METHODS)}")
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(out / "peers.json", {"methods": list(methods), "seeds": list(seeds),
+                                    "tracks": list(tracks), "base": base.to_dict()})
+    sw.run_pretraining(base, seeds, out, workers, ray_address)
+    jobs = [(base.replace(seed=s, method=m), out) for s in seeds for m in methods]
+    runs = sw._map(run_peer, jobs, workers, ray_address)
+    if tracks:
+        run_trials(run_tracks, [(r, tuple(tracks), base.torch_threads) for r in runs], workers,
+                   ray_address, threads_per_trial=base.torch_threads)
+    return aggregate_peers(out, table)
+
+
+def _rows_of(run: Path, method: str, seed: int, cfg: RacingConfig) -> list[dict[str, Any]]:
+    bot, tests = sw.read_metrics(run)
+    bot_mean = float(np.mean([b.total_reward for b in bot]))
+    per_round = (cfg.n_testing_episodes + cfg.explore_episodes) * cfg.l_testing_episodes
+    rows = []
+    for e in sorted({r.epoch for r in tests if r.epoch <= cfg.epochs}):
+        eps = [r for r in tests if r.epoch == e]
+        mean = float(np.mean([r.total_reward for r in eps]))
+        rows.append({"method": method, "seed": seed, "epoch": e, "samples": e * per_round,
+                     "track": cfg.track, "mean_return": round(mean, 1),
+                     "pct_bot_mean": round(100 * mean / bot_mean, 2),
+                     "recoveries": round(float(np.mean([r.recoveries for r in eps])), 2)})
+    path = run / TRACKS_FILE
+    for track, res in (json.loads(path.read_text()) if path.exists() else {}).items():
+        mean = float(np.mean([r["total_reward"] for r in res["actor"]]))
+        bot_track = float(np.mean([r["total_reward"] for r in res["bot"]]))
+        recoveries = float(np.mean([r["recoveries"] for r in res["actor"]]))
+        rows.append({"method": method, "seed": seed, "epoch": res["epoch"],
+                     "samples": res["epoch"] * per_round, "track": track,
+                     "mean_return": round(mean, 1),
+                     "pct_bot_mean": round(100 * mean / bot_track, 2),
+                     "recoveries": round(recoveries, 2)})
+    return rows
+
+
+def aggregate_peers(out: Path, table: Path | None = None) -> list[dict[str, Any]]:
+    """The table (``<out>/racing_peers.csv`` unless ``table``) and its plot, from the trials."""
+    spec = json.loads((out / "peers.json").read_text())
+    base = RacingConfig.from_dict(spec["base"])
+    rows: list[dict[str, Any]] = []
+    for seed in spec["seeds"]:
+        for method in spec["methods"]:
+            cfg = base.replace(seed=seed, method=method)
+            run = sw.trial_dir(out, trial_name(cfg), seed)
+            if (run / "metrics.csv").exists():
+                rows += _rows_of(run, method, seed, cfg)
+    table = table or out / "racing_peers.csv"
+    write_csv(table, COLUMNS, rows)
+    if rows:
+        plot_peers(table.with_suffix(".png"), rows, base.track)
+    return rows
+
+
+def summarise(rows: Sequence[dict[str, Any]]) -> dict[tuple[str, str, int], tuple[float, float,
+                                                                                    int]]:
+    """(method, track, samples) -> (mean, std, n) of ``pct_bot_mean`` over seeds."""
+    groups: dict[tuple[str, str, int], list[float]] = defaultdict(list)
+    for r in rows:
+        groups[(r["method"], r["track"], int(r["samples"]))].append(float(r["pct_bot_mean"]))
+    return {k: (float(np.mean(v)), float(np.std(v)), len(v)) for k, v in groups.items()}
+
+
+def plot_peers(path: Path, rows: Sequence[dict[str, Any]], track: str) -> None:
+    """% of the bot's mean against samples on the training track, a curve and band per method."""
+    from regq_agent.experiments.plots import _save, plt
+
+    stats = summarise([r for r in rows if r["track"] == track])
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    for method in dict.fromkeys(r["method"] for r in rows):
+        pts = sorted((s, m, sd) for (me, _, s), (m, sd, _) in stats.items() if me == method)
+        if not pts:
+            continue
+        x, m, sd = (np.array(v, dtype=float) for v in zip(*pts, strict=True))
+        ax.plot(x, m, marker="o", label=method)
+        ax.fill_between(x, m - sd, m + sd, alpha=0.15)
+    ax.set_xlabel("env samples after pretraining")
+    ax.set_ylabel("% of the bot's mean return")
+    ax.set_title(f"Peers on RegQRacing-v0 ({track} track), mean +- std over seeds")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    _save(fig, path)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = Parser(prog="python -m regq_agent.run peers", description=__doc__.splitlines()[0])
+    parser.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS)
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0])
+    parser.add_argument("--preset", choices=sorted(PRESETS), default="cpu")
+    parser.add_argument("--out", type=Path, default=Path("runs/sweep"))
+    parser.add_argument("--tracks", nargs="*", default=list(HELD_OUT),
+                        help="held-out tracks the final actors also drive")
+    parser.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1),
+                        help="local worker processes (each runs one trial at a time)")
+    parser.add_argument("--ray", default=None, metavar="ADDRESS",
+                        help="run trials as Ray tasks ('auto', an address, or 'local')")
+    parser.add_argument("--table", type=Path, default=None,
+                        help="where the CSV goes (default <out>/racing_peers.csv)")
+    parser.add_argument("--aggregate-only", action="store_true",
+                        help="only rebuild the table and plot from finished trials")
+    add_config_arguments(parser, RacingConfig, skip=("preset", "seed", "method"))
+    args = parser.parse_args(argv)
+    if args.aggregate_only:
+        rows = aggregate_peers(args.out, args.table)
+    else:
+        base = config_from_args(args)
+        if "torch_threads" not in vars(args):  # one trial per core by default
+            base = base.replace(torch_threads=max(1, (os.cpu_count() or 1) // max(args.jobs, 1)))
+        rows = peers(base, args.methods, args.seeds, args.out, args.jobs, args.ray, args.table,
+                     args.tracks)
+    stats = summarise(rows)
+    for (method, track, samples), (m, sd, n) in sorted(stats.items()):
+        print(f"{method:8s} {track:10s} samples {samples:7d}: {m:6.1f} +- {sd:4.1f}% "
+              f"of the bot (n={n})")
+    return 0
