@@ -88,6 +88,10 @@ class RacingConfig:
 
     # --- environment -------------------------------------------------------------------------
     track: str = _f("default", "track name in assets/tracks or path to a track file")
+    dataset_id: str = _f(
+        "", "read the supervised dataset from this local Minari dataset (recorded with python "
+        "-m regq_envs.dataset on this run's env) instead of recording it ('' = record)"
+    )
     image_size: int = _f(96, "env observation side in pixels (square RGB frames)")
     steer_range: float = _f(
         1.0, "fraction of full lock the agent's action +-1 means (paper: the whole lock)"

@@ -4,6 +4,7 @@ the lockstep test episodes, and the supervised dataset as the RL stage reads it.
 from __future__ import annotations
 
 import itertools
+import json
 import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -24,6 +25,7 @@ from regq_agent.racing.features import FeatureNet
 from regq_agent.racing.replay import FeatureReplayBuffer
 from regq_agent.racing.results import EpisodeResult
 from regq_envs.atomic import atomic_write
+from regq_envs.noise import ou_noise
 from regq_envs.rollout import reference_policy, run_episode, run_lockstep
 
 
@@ -58,18 +60,8 @@ def run_bot_episodes(cfg: RacingConfig) -> list[EpisodeResult]:
     return results
 
 
-def steering_noise(rng: np.random.Generator, n: int, d: int, sigma: float, corr_s: float,
-                   dt_s: float = 0.05) -> NDArray[np.float64]:
-    """``(n, d)`` Ornstein-Uhlenbeck noise at ``dt_s`` steps: stationary std ``sigma``, lag-k
-    autocorrelation ``exp(-k dt / corr_s)``; ``corr_s = 0`` gives white Gaussian noise."""
-    decay = math.exp(-dt_s / corr_s) if corr_s > 0 else 0.0
-    shocks = rng.normal(0.0, sigma, size=(n, d))
-    out = np.empty((n, d))
-    x = shocks[0]
-    scale = math.sqrt(1.0 - decay * decay)
-    for t in range(n):  # x <- decay x + sqrt(1 - decay^2) shock keeps the std at sigma
-        out[t] = x = x if t == 0 else decay * x + scale * shocks[t]
-    return out
+#: ``(n, d)`` Ornstein-Uhlenbeck steering noise (:func:`regq_envs.noise.ou_noise`).
+steering_noise = ou_noise
 
 
 def collect_dataset(cfg: RacingConfig) -> dict[str, NDArray[Any]]:
@@ -86,6 +78,8 @@ def collect_dataset(cfg: RacingConfig) -> dict[str, NDArray[Any]]:
         frame), ``actions`` (N, d) float32 (the executed action: label + noise, clipped),
         ``rewards`` (N,) float32 (the reward of that step), ``is_first`` (N,) bool.
     """
+    if cfg.dataset_id:
+        return dataset_from_minari(cfg)
     env = make_env(cfg, steps=cfg.dataset_episode_steps)
     rng = np.random.default_rng(cfg.seed + 7)
     n = cfg.dataset_size
@@ -118,6 +112,46 @@ def collect_dataset(cfg: RacingConfig) -> dict[str, NDArray[Any]]:
     bar.close()
     return {"frames": frames, "labels": labels, "actions": actions, "rewards": rewards,
             "is_first": is_first}
+
+
+def run_env_kwargs(cfg: RacingConfig) -> dict[str, Any]:
+    """The ``gym.make("RegQRacing-v0", ...)`` keyword arguments of a run's env (episode length
+    aside)."""
+    return {"track": cfg.track, "obs_size": cfg.image_size, "steer_range": cfg.steer_range,
+            "bot_steer_limit": cfg.bot_steer_limit}
+
+
+def dataset_from_minari(cfg: RacingConfig) -> dict[str, NDArray[Any]]:
+    """:func:`collect_dataset`'s arrays from the Minari dataset ``cfg.dataset_id``: every
+    step of every episode (frames, the bot's labels from ``infos["reference_action"]``, the
+    executed actions, rewards, episode starts). The dataset's env must be this run's env."""
+    import inspect
+
+    from regq_envs.dataset import DatasetError, load
+    from regq_envs.racing.env import RegQRacing
+
+    ds = load(cfg.dataset_id)
+    spec = ds.spec.env_spec
+    if spec is None or not spec.id.startswith("RegQRacing"):
+        raise DatasetError(f"dataset {cfg.dataset_id!r} was not recorded on RegQRacing-v0 "
+                           f"(env {spec.id if spec else None})")
+    defaults = {k: v.default for k, v in inspect.signature(RegQRacing).parameters.items()}
+    stored = {k: spec.kwargs.get(k, defaults.get(k)) for k in run_env_kwargs(cfg)}
+    if stored != run_env_kwargs(cfg):
+        want = {k: v for k, v in run_env_kwargs(cfg).items() if stored[k] != v}
+        raise DatasetError(f"dataset {cfg.dataset_id!r} was recorded on another env "
+                           f"({ {k: stored[k] for k in want} }); record it with --env-kwargs "
+                           f"'{json.dumps(want)}'")
+    parts: dict[str, list[NDArray[Any]]] = {k: [] for k in ("frames", "labels", "actions",
+                                                             "rewards", "is_first")}
+    for ep in ds.iterate_episodes():
+        n = len(ep.actions)
+        parts["frames"].append(np.asarray(ep.observations[:n], dtype=np.uint8))
+        parts["labels"].append(np.asarray(ep.infos["reference_action"][:n], dtype=np.float32))
+        parts["actions"].append(np.asarray(ep.actions, dtype=np.float32).reshape(n, -1))
+        parts["rewards"].append(np.asarray(ep.rewards, dtype=np.float32))
+        parts["is_first"].append(np.arange(n) == 0)
+    return {k: np.concatenate(v) for k, v in parts.items()}
 
 
 def add_dataset_to_replay(buffer: FeatureReplayBuffer, feats: Tensor,
