@@ -258,6 +258,13 @@ class RacingConfig:
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool) or v < 0:
                 problems.append(f"{name} must be an int >= 0, got {v!r}")
+        problems += self._choice_problems()
+        if problems:
+            raise ValueError("invalid RacingConfig: " + "; ".join(problems))
+
+    def _choice_problems(self) -> list[str]:
+        """The named choices, shares and non-negative weights that are out of range."""
+        problems: list[str] = []
         if self.rho_form not in RHO_FORMS:
             problems.append(f"rho_form must be one of {RHO_FORMS}, got {self.rho_form!r}")
         if self.method not in METHODS:
@@ -293,8 +300,7 @@ class RacingConfig:
         if self.precision not in PRECISIONS:
             problems.append(f"precision must be one of {', '.join(PRECISIONS)}, "
                             f"got {self.precision!r}")
-        if problems:
-            raise ValueError("invalid RacingConfig: " + "; ".join(problems))
+        return problems
 
     def replace(self, **changes: Any) -> RacingConfig:
         """A copy with some fields changed (validated again)."""
