@@ -64,6 +64,13 @@ def _check_widths(hidden: Sequence[int]) -> tuple[int, ...]:
     return widths
 
 
+def _check_mlp(obs_dim: int, act_dim: int, hidden: Sequence[int]) -> tuple[int, int,
+                                                                          tuple[int, ...]]:
+    if obs_dim < 1 or act_dim < 1:
+        raise ValueError(f"obs_dim and act_dim must be >= 1, got {obs_dim}, {act_dim}")
+    return obs_dim, act_dim, _check_widths(hidden)
+
+
 def _mlp(
     in_dim: int, hidden: Sequence[int], out_dim: int, layer_norm: bool = False
 ) -> nn.Sequential:
@@ -179,11 +186,7 @@ class MLPActor(nn.Module):
         layer_norm: bool = True,
     ) -> None:
         super().__init__()
-        if obs_dim < 1 or act_dim < 1:
-            raise ValueError(f"obs_dim and act_dim must be >= 1, got {obs_dim}, {act_dim}")
-        self.obs_dim = obs_dim
-        self.act_dim = act_dim
-        self.hidden = _check_widths(hidden)
+        self.obs_dim, self.act_dim, self.hidden = _check_mlp(obs_dim, act_dim, hidden)
         self.net = _mlp(obs_dim, self.hidden, act_dim, layer_norm)
         _init_output_layer(self.net[-1])
 
@@ -211,11 +214,7 @@ class MLPCritic(nn.Module):
         action_layer: int = 1,
     ) -> None:
         super().__init__()
-        if obs_dim < 1 or act_dim < 1:
-            raise ValueError(f"obs_dim and act_dim must be >= 1, got {obs_dim}, {act_dim}")
-        self.obs_dim = obs_dim
-        self.act_dim = act_dim
-        self.hidden = _check_widths(hidden)
+        self.obs_dim, self.act_dim, self.hidden = _check_mlp(obs_dim, act_dim, hidden)
         if not 0 <= action_layer < len(self.hidden):
             raise ValueError(
                 f"action_layer must be in [0, {len(self.hidden) - 1}], got {action_layer}"

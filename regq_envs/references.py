@@ -289,15 +289,7 @@ class MLPReference:
                                      f"this regq reads up to {FORMAT_VERSION}")
         n = int(get("n_layers"))
         layer_norm = bool(get("layer_norm"))
-        meta_path = npz.with_suffix(".json")
-        metadata: dict[str, Any] = {}
-        if meta_path.is_file():
-            try:
-                metadata = json.loads(meta_path.read_text())
-            except (OSError, ValueError) as e:
-                raise ReferenceFileError(f"cannot read metadata file {meta_path}: {e}") from e
-            if not isinstance(metadata, dict):
-                raise ReferenceFileError(f"metadata file {meta_path} must hold a JSON object")
+        metadata = _read_sidecar(npz.with_suffix(".json"))
         actor = cls(
             weights=[get(f"weight_{i}") for i in range(n)],
             biases=[get(f"bias_{i}") for i in range(n)],
@@ -445,7 +437,11 @@ def reference_metadata(name_or_path: str | os.PathLike[str]) -> dict[str, Any]:
     where = _resolve(name_or_path)
     if isinstance(where, str):
         return {"env_id": where, "kind": "analytic", "class": ANALYTIC_REFERENCES[where].__name__}
-    meta_path = where.with_suffix(".json")
+    return _read_sidecar(where.with_suffix(".json"))
+
+
+def _read_sidecar(meta_path: Path) -> dict[str, Any]:
+    """A reference file's JSON metadata (``{}`` when there is none)."""
     if not meta_path.is_file():
         return {}
     try:
