@@ -171,7 +171,9 @@ class SimplixBot:
         self.steer_range = steer_range
         self.control = control
         self.params = params or BotParams()
-        self.offsets = racing_line_offsets(track, self.params.edge_margin_m)
+        self.offsets = track.derived(
+            ("racing_line", self.params.edge_margin_m),
+            lambda: racing_line_offsets(track, self.params.edge_margin_m))
         self.line_xy = track.offset_polyline(self.offsets)
         self.target_speed, self.line_curvature = speed_profile(self.line_xy, car, self.params)
         self._lx = self.line_xy[:, 0].tolist()

@@ -182,8 +182,9 @@ class RegQRacing(gym.Env[NDArray[Any], NDArray[np.float32]]):
         self._view_m = float(view_m)
         self._view: ViewRenderer | None = None
         if obs_type == "pixels":
-            self._view = ViewRenderer(TrackImage(self.track, size[1] / view_m), size, view_m,
-                                      0.7, self.car_spec)
+            ppm = size[1] / view_m
+            image = self.track.derived(("image", ppm), lambda: TrackImage(self.track, ppm))
+            self._view = ViewRenderer(image, size, view_m, 0.7, self.car_spec)
         self._human_view: ViewRenderer | None = None
         self._state_lookahead = [round(m / self.track.ds_m) for m in STATE_LOOKAHEAD_M]
         self._curv = self.track.curvature.tolist()

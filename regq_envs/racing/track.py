@@ -23,14 +23,18 @@ from __future__ import annotations
 import json
 import math
 import os
+from collections.abc import Callable, Hashable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
 
 from regq_envs.assets import resolve_asset
 from regq_envs.atomic import write_json
+
+T = TypeVar("T")
 
 TRACK_FORMAT = "regq-track/1"
 MIN_WIDTH_M = 4.0
@@ -364,6 +368,9 @@ class Track:
         Where another part of the track passes close by, a wall point that would stand on
         that road is dropped, which leaves a gap rather than a wall across the road.
         """
+        return self.derived("walls", self._wall_polylines)
+
+    def _wall_polylines(self) -> list[FloatArray]:
         walls = []
         for side in (1.0, -1.0):
             line = self.offset_polyline(side * (self.width / 2 + self.wall_margin_m))
@@ -371,6 +378,18 @@ class Track:
             on_road = (d < self.width[None, ::2] / 2 + 1.0).any(axis=1)
             walls.append(np.where(on_road[:, None], np.nan, line))
         return walls
+
+    def derived(self, key: Hashable, make: Callable[[], T]) -> T:
+        """``make()``, computed once per track object and kept (read-only arrays) for every
+        env built on it: the walls, the bot's racing line, the pre-rendered image."""
+        cache = self.__dict__.setdefault("_derived", {})
+        if key not in cache:
+            value = make()
+            for arr in value if isinstance(value, list) else [value]:
+                if isinstance(arr, np.ndarray):
+                    arr.setflags(write=False)
+            cache[key] = value
+        return cache[key]
 
     def bounds(self, margin_m: float = 30.0) -> tuple[float, float, float, float]:
         """(x_min, y_min, x_max, y_max) of everything drawn, with a margin, metres."""

@@ -41,7 +41,9 @@ class _Cars:
 
     def __init__(self, n: int, max_episode_steps: int | None, kwargs: dict[str, Any],
                  same_step: bool = False) -> None:
-        self.envs = [RegQRacing(**kwargs) for _ in range(n)]
+        # one Track object: its walls, racing line and pre-rendered image are built once
+        track = RegQRacing._make_track(kwargs.get("track", "default"))
+        self.envs = [RegQRacing(**{**kwargs, "track": track}) for _ in range(n)]
         self.max_steps = max_episode_steps
         self.same_step = same_step
         self.elapsed = np.zeros(n, dtype=np.int64)

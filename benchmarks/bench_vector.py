@@ -1,0 +1,73 @@
+"""Aggregate agent steps/s of the native racing vector env vs Gymnasium's Sync/AsyncVectorEnv.
+
+    python benchmarks/bench_vector.py [--sizes 8 32] [--steps 8000] [--repeats 2]
+
+Every contender runs ``RegQRacing-v0`` with its default kwargs and random steering: the native
+vector env in one process (``num_workers=1``) and over two workers (``num_workers=2``), and
+``SyncVectorEnv`` / ``AsyncVectorEnv`` (shared memory) of N single envs, each through
+``gym.make_vec``. Steady state only: construction and 20 warm-up steps are outside the timer;
+the timed window is ``--steps`` agent steps (``steps / N`` vector steps). Contenders alternate,
+``--repeats`` times each; the figure is the median (the minimum is printed beside it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import gymnasium as gym
+import numpy as np
+from common import Recorder  # benchmarks/common.py (the script's folder is on sys.path)
+
+import regq_envs  # noqa: F401
+
+CONTENDERS = {"native": ("vector_entry_point", {"num_workers": 1}),
+              "native, 2 workers": ("vector_entry_point", {"num_workers": 2}),
+              "sync": ("sync", {}), "async": ("async", {})}
+
+
+def agent_steps_per_s(mode: str, extra: dict, n: int, steps: int) -> float:
+    envs = gym.make_vec("RegQRacing-v0", num_envs=n, vectorization_mode=mode, **extra)
+    envs.reset(seed=0)
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1, 1, (20 + steps // n, *envs.action_space.shape))
+    actions = actions.astype(np.float32)
+    for a in actions[:20]:
+        envs.step(a)
+    start = time.perf_counter()
+    for a in actions[20:]:
+        envs.step(a)
+    rate = (len(actions) - 20) * n / (time.perf_counter() - start)
+    envs.close()
+    return rate
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--sizes", type=int, nargs="+", default=[8, 32])
+    p.add_argument("--steps", type=int, default=8000, help="timed agent steps per trial")
+    p.add_argument("--repeats", type=int, default=2)
+    a = p.parse_args()
+    rec = Recorder("vector_env")
+    for n in a.sizes:
+        rates: dict[str, list[float]] = {c: [] for c in CONTENDERS}
+        for r in range(a.repeats):
+            for name, (mode, extra) in CONTENDERS.items():
+                rates[name].append(agent_steps_per_s(mode, extra, n, a.steps))
+                print(f"  N={n} trial {r + 1}: {name:18s} {rates[name][-1]:9.0f}", flush=True)
+        med = {c: statistics.median(v) for c, v in rates.items()}
+        best_peer = max(med["sync"], med["async"])
+        for name, v in rates.items():
+            print(f"N={n:3d} {name:18s} median {med[name]:9.0f}  min {min(v):9.0f} agent steps/s")
+            rec.add(f"N={n} {name}, agent steps/s", med[name])
+        for name in ("native", "native, 2 workers"):
+            ratio = med[name] / best_peer
+            print(f"N={n:3d} {name} / best of sync, async: {ratio:.2f}x")
+            rec.add(f"N={n} ratio {name} / best of sync, async", ratio)
+    rec.figures.update(steps=a.steps, repeats=a.repeats)
+    rec.save()
+
+
+if __name__ == "__main__":
+    main()
