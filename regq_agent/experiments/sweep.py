@@ -57,6 +57,10 @@ ABLATIONS: dict[str, tuple[str, dict[str, Any]]] = {
         "explore_episodes": 2}),
     "actor_ema": ("acting actor = EMA of the learner (0.01 per step)", {
         "rl_soft_update": 0.01}),
+    "slow_ema": ("acting actor = EMA of the learner (0.001 per step, ~2/3 of an epoch)", {
+        "rl_soft_update": 0.001}),
+    "explore_slow_ema": ("+2 exploration episodes and the 0.001 EMA together", {
+        "explore_episodes": 2, "rl_soft_update": 0.001}),
 }
 
 
