@@ -58,8 +58,8 @@ def resolve(name: str, device: torch.device | str = "cpu") -> str:
 def set_precision(module: nn.Module, name: str) -> nn.Module:
     """Record the (resolved) precision on ``module``; its forward passes read it via
     :func:`compute`. Returns ``module``."""
-    device = next(module.parameters()).device if any(True for _ in module.parameters()) else "cpu"
-    module.compute_precision = resolve(name, device)
+    first = next(module.parameters(), None)
+    module.compute_precision = resolve(name, "cpu" if first is None else first.device)
     return module
 
 

@@ -21,7 +21,7 @@ def register_racing() -> None:
     _register_once(
         RACING_ID,
         entry_point="regq_envs.racing.env:RegQRacing",
-        vector_entry_point="regq_envs.racing.vector:make_vector",
+        vector_entry_point="regq_envs.racing.vector:RegQRacingVectorEnv",
         max_episode_steps=3000,
     )
 

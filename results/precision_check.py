@@ -18,11 +18,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from regq_agent.checkpoint import load_checkpoint
 from regq_agent.precision import set_precision
-from regq_agent.racing.config import from_dict
 from regq_agent.racing.data import make_env, run_test_episodes
-from regq_agent.racing.greedy import CHECKPOINT, PRETRAINED, Run
+from regq_agent.racing.evaluate import load_policy
+from regq_agent.racing.greedy import CHECKPOINT, PRETRAINED
+from regq_agent.racing.results import read_metrics
 from regq_envs.atomic import write_csv
 
 HERE = Path(__file__).resolve().parent
@@ -36,23 +36,17 @@ def main() -> None:
                    choices=["fp32", "bf16"])
     p.add_argument("--out", type=Path, default=HERE / "racing_precision.csv")
     a = p.parse_args()
-    source = a.run / PRETRAINED if (a.run / PRETRAINED).exists() else a.run / CHECKPOINT
-    ck = load_checkpoint(source)
-    cfg = from_dict(ck["config"])
-    torch.set_num_threads(cfg.torch_threads)
-    torch.set_flush_denormal(True)
-    bot = float(np.mean([b["total_reward"] for b in ck["state"]["bot"]]))
+    source = PRETRAINED if (a.run / PRETRAINED).exists() else CHECKPOINT
+    bot = float(np.mean([b.total_reward for b in read_metrics(a.run)[0]]))
     rows = []
     for prec in a.precisions:
-        run = Run(cfg.replace(precision=prec), a.run)
-        run.net.load_state_dict(ck["featnet"])
-        run.net.freeze()
-        run.actor.load_state_dict(ck["actor"])
-        for module in (run.net, run.actor):
+        cfg, net, actor, _ = load_policy(a.run, source)
+        torch.set_num_threads(cfg.torch_threads)
+        torch.set_flush_denormal(True)
+        for module in (net, actor):
             set_precision(module, prec)
         envs = [make_env(cfg) for _ in range(cfg.n_testing_episodes)]
-        round_ = run_test_episodes(cfg.replace(explore_episodes=0), envs, run.net, run.actor,
-                                   None, epoch=0)
+        round_ = run_test_episodes(cfg, envs, net, actor, None, epoch=0)
         pcts = [100 * r.total_reward / bot for r in round_.results]
         print(f"{prec}: " + ", ".join(f"{x:.1f}" for x in pcts) + f"; mean {np.mean(pcts):.1f}% "
               "of the bot")

@@ -50,19 +50,16 @@ def trial_name(cfg: RacingConfig) -> str:
 
 
 def run_peer(cfg: RacingConfig, out: Path) -> str:
-    """One (method, seed) trial: its epochs (resumable), then the held-out tracks."""
-    run = Path(sw.run_trial(cfg, out, trial_name(cfg)))
-    return str(run)
+    """One (method, seed) trial's epochs (resumable); returns its folder."""
+    return sw.run_trial(cfg, out, trial_name(cfg))
 
 
 def run_tracks(run: str, tracks: Sequence[str], threads: int) -> str:
     """Drive the final actor of ``run`` on ``tracks`` (cached in ``tracks.json``)."""
     import torch
 
-    from regq_agent.racing.data import episode_seed, make_env, run_test_episodes
+    from regq_agent.racing.data import make_env, run_bot_episodes, run_test_episodes
     from regq_agent.racing.greedy import CHECKPOINT, Run
-    from regq_agent.racing.results import EpisodeResult
-    from regq_envs.rollout import reference_policy, run_episode
 
     path = Path(run) / TRACKS_FILE
     done = json.loads(path.read_text()) if path.exists() else {}
@@ -70,24 +67,18 @@ def run_tracks(run: str, tracks: Sequence[str], threads: int) -> str:
     if not todo:
         return run
     torch.set_num_threads(threads)
-    from regq_agent.checkpoint import load_checkpoint
-
-    cfg = RacingConfig.from_dict(load_checkpoint(Path(run) / CHECKPOINT)["config"])
+    cfg = RacingConfig.from_dict(json.loads((Path(run) / "config.json").read_text()))
     state = Run(cfg, Path(run))
     state.restore(Path(run) / CHECKPOINT, same_run=True)
     epoch = state.state.epoch - 1  # the last tested epoch: its actor is the final one
     for track in todo:
         tcfg = cfg.replace(track=track)
         envs = [make_env(tcfg) for _ in range(cfg.n_testing_episodes)]
-        round_ = run_test_episodes(tcfg.replace(explore_episodes=0), envs, state.net,
-                                   state.acting, None, epoch, state.chooser())
-        bot = [run_episode(envs[0], reference_policy, episode_seed(tcfg, epoch, k))
-               for k in range(cfg.n_testing_episodes)]
-        done[track] = {"epoch": epoch,
-                       "actor": [asdict(r) for r in round_.results],
-                       "bot": [asdict(EpisodeResult(-1, k, b.seed, b.total_reward, b.steps,
-                                                    b.recoveries, b.laps))
-                               for k, b in enumerate(bot)]}
+        round_ = run_test_episodes(tcfg, envs, state.net, state.acting, None, epoch,
+                                   state.chooser())
+        bot = run_bot_episodes(tcfg, epoch, cfg.n_testing_episodes)  # the same seeds
+        done[track] = {"epoch": epoch, "actor": [asdict(r) for r in round_.results],
+                       "bot": [asdict(r) for r in bot]}
         write_json(path, done)
     return run
 

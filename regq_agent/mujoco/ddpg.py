@@ -282,11 +282,10 @@ class _Log:
                         unit="step", desc=f"DDPG {cfg.env} alpha={cfg.alpha} seed={cfg.seed}",
                         dynamic_ncols=True)
         self.steps_at_start = learner.step
-        self.time_at_start = time.perf_counter()
 
     def sps(self) -> float:
         """Env steps per second of this session, evaluations excluded."""
-        busy = time.perf_counter() - self.time_at_start - self.eval_seconds
+        busy = time.perf_counter() - self.t_start - self.eval_seconds
         return (self.learner.step - self.steps_at_start) / max(busy, 1e-9)
 
     def progress(self, alpha: float, losses: dict[str, float] | None) -> None:

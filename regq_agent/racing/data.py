@@ -48,12 +48,16 @@ def episode_seed(cfg: RacingConfig, epoch: int, episode: int) -> int:
     return cfg.seed * 100_000 + (epoch + 1) * 100 + episode
 
 
-def run_bot_episodes(cfg: RacingConfig) -> list[EpisodeResult]:
-    """Table II: the bot drives the run's test-episode protocol."""
+def run_bot_episodes(cfg: RacingConfig, epoch: int = -1,
+                     episodes: int | None = None) -> list[EpisodeResult]:
+    """Table II: the bot drives the run's test-episode protocol (``n_bot_episodes`` episodes on
+    the seeds of epoch -1 by default; ``epoch`` and ``episodes`` give another round's seeds).
+    Rows carry epoch -1, the bot's mark."""
     env = make_env(cfg)
     results = []
-    for k in tqdm(range(cfg.n_bot_episodes), desc="bot baseline", unit="episode"):
-        seed = episode_seed(cfg, -1, k)
+    for k in tqdm(range(cfg.n_bot_episodes if episodes is None else episodes),
+                  desc="bot baseline", unit="episode"):
+        seed = episode_seed(cfg, epoch, k)
         ep = run_episode(env, reference_policy, seed)
         results.append(EpisodeResult(-1, k, seed, ep.total_reward, ep.steps, ep.recoveries,
                                      ep.laps))

@@ -23,9 +23,11 @@ from regq_agent.racing.greedy import CHECKPOINT, make_env
 from regq_envs.rollout import run_episode
 
 
-def load_policy(run: Path) -> tuple[RacingConfig, FeatureNet, Actor, str]:
-    """The frozen feature net and actor of a run's latest checkpoint, and its stage."""
-    ck = load_checkpoint(Path(run) / CHECKPOINT)
+def load_policy(run: Path, checkpoint: str = CHECKPOINT
+                ) -> tuple[RacingConfig, FeatureNet, Actor, str]:
+    """The frozen feature net and actor of a run's checkpoint file (default its latest), and
+    its stage."""
+    ck = load_checkpoint(Path(run) / checkpoint)
     cfg = from_dict(ck["config"])
     stage = ck["state"]["stage"]
     if stage not in ("pretrain", "epochs"):

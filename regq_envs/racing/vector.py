@@ -25,7 +25,6 @@ from multiprocessing.connection import Connection
 from multiprocessing.shared_memory import SharedMemory
 from typing import Any, ClassVar
 
-import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
@@ -143,21 +142,22 @@ class RegQRacingVectorEnv(VectorEnv):
             raise ValueError(f"autoreset_mode must be next-step or same-step, got {mode}")
         self.metadata = {**self.metadata, "autoreset_mode": mode}
         same_step = mode == AutoresetMode.SAME_STEP
-        probe = RegQRacing(**kwargs)
+        # in-process cars, or (workers) one car here only to read the spaces
+        self._cars: _Cars | None = (_Cars(num_envs, max_episode_steps, kwargs, same_step)
+                                    if num_workers == 1 else None)
+        probe = self._cars.envs[0] if self._cars is not None else RegQRacing(**kwargs)
         self.num_envs = num_envs
         self.single_observation_space = probe.observation_space
         self.single_action_space = probe.action_space
         self.observation_space = batch_space(probe.observation_space, num_envs)
         self.action_space = batch_space(probe.action_space, num_envs)
-        probe.close()
         self.num_workers = num_workers
         self._shape = (num_envs, *self.single_observation_space.shape)
         self._closed = False
-        if num_workers == 1:
+        if self._cars is not None:
             self._obs = np.zeros(self._shape, dtype=np.uint8)
-            self._cars: _Cars | None = _Cars(num_envs, max_episode_steps, kwargs, same_step)
             return
-        self._cars = None
+        probe.close()
         self._shm = SharedMemory(create=True, size=int(np.prod(self._shape)))
         self._obs = np.ndarray(self._shape, dtype=np.uint8, buffer=self._shm.buf)
         bounds = np.linspace(0, num_envs, num_workers + 1).round().astype(int)
@@ -233,8 +233,3 @@ class RegQRacingVectorEnv(VectorEnv):
         del self._obs
         self._shm.close()
         self._shm.unlink()
-
-
-def make_vector(num_envs: int = 1, **kwargs: Any) -> gym.vector.VectorEnv:
-    """The ``vector_entry_point`` of ``RegQRacing-v0``."""
-    return RegQRacingVectorEnv(num_envs, **kwargs)
