@@ -61,6 +61,8 @@ ABLATIONS: dict[str, tuple[str, dict[str, Any]]] = {
         "rl_soft_update": 0.001}),
     "explore_slow_ema": ("+2 exploration episodes and the 0.001 EMA together", {
         "explore_episodes": 2, "rl_soft_update": 0.001}),
+    "explore_ema": ("+2 exploration episodes and the 0.01 EMA together", {
+        "explore_episodes": 2, "rl_soft_update": 0.01}),
 }
 
 
