@@ -30,7 +30,8 @@ class RacingVecEnv(VecEnv):
 
     Args:
         num_envs: N cars.
-        num_workers: worker processes of the vector env.
+        num_workers: processes that step the cars, this one included (see
+            :class:`~regq_envs.racing.vector.RegQRacingVectorEnv`).
         max_episode_steps: truncation length (the registered 3000 by default).
         **kwargs: ``RegQRacing``'s arguments.
     """

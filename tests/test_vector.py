@@ -6,7 +6,12 @@ import pytest
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
 import regq_envs  # noqa: F401
-from regq_envs.racing.vector import RegQRacingVectorEnv
+from regq_envs.racing.vector import (
+    RegQRacingVectorEnv,
+    concat_columns,
+    info_columns,
+    stack_columns,
+)
 
 KW = {"obs_size": 48}
 
@@ -28,9 +33,10 @@ def _assert_same_step(a, b):
                 np.testing.assert_array_equal(a[4][k][kk], b[4][k][kk], err_msg=kk)
             continue
         np.testing.assert_array_equal(np.asarray(a[4][k]), np.asarray(b[4][k]), err_msg=k)
+        assert np.asarray(a[4][k]).dtype == np.asarray(b[4][k]).dtype, k
 
 
-@pytest.mark.parametrize("workers", [1, 2])
+@pytest.mark.parametrize("workers", [1, 2, 3])
 @pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
 def test_same_trajectories_as_n_single_envs_across_autoresets(workers, mode):
     n = 3
@@ -62,6 +68,8 @@ def test_bad_arguments_are_named():
         RegQRacingVectorEnv(2, num_workers=3)
     with pytest.raises(ValueError, match="num_envs"):
         RegQRacingVectorEnv(0)
+    with pytest.raises(ValueError, match="worker_spin_s"):
+        RegQRacingVectorEnv(2, worker_spin_s=-1.0)
     with pytest.raises(ValueError, match="does not render"):
         RegQRacingVectorEnv(2, render_mode="rgb_array")
 
@@ -84,3 +92,47 @@ def test_sb3_trains_on_the_vector_env_directly():
     model = PPO("CnnPolicy", venv, n_steps=8, batch_size=8, n_epochs=1, seed=0, device="cpu")
     model.learn(total_timesteps=16)
     venv.close()
+
+
+def _gymnasium_infos(per_env):
+    """What Gymnasium's own ``VectorEnv._add_info`` builds from per-car infos, car by car."""
+    vec = gym.vector.VectorEnv()
+    vec.num_envs = len(per_env)
+    infos = {}
+    for i, info in enumerate(per_env):
+        infos = vec._add_info(infos, info, i)
+    return infos
+
+
+def _assert_same_infos(a, b):
+    assert list(a) == list(b)
+    for k in a:
+        if isinstance(a[k], dict):
+            _assert_same_infos(a[k], b[k])
+            continue
+        assert a[k].dtype == b[k].dtype, k
+        assert a[k].shape == b[k].shape, k
+        for u, v in zip(a[k], b[k], strict=True):
+            np.testing.assert_array_equal(u, v, err_msg=k)
+
+
+def test_batched_infos_match_gymnasiums_add_info():
+    frame = np.arange(12, dtype=np.uint8).reshape(2, 2, 3)
+    per_env = [
+        {"ref": np.array([0.1], np.float32), "lap": 0, "t": 1.5, "ok": True, "lap_time": None,
+         "x": np.float32(2.0), "best": 1.0},
+        {"ref": np.array([0.2], np.float32), "lap": 1, "t": 2.5, "ok": False, "lap_time": 30.1,
+         "x": np.float32(3.0), "best": 2.0, "final_obs": frame, "final_info": {"lap": 3, "t": 9.0}},
+        {"ref": np.array([-0.3], np.float32), "lap": 2, "t": 3.5, "ok": True, "lap_time": 29.0,
+         "x": np.float32(4.0), "best": None},
+        {"ref": np.array([0.0], np.float32), "lap": 2, "t": 4.5, "ok": True, "lap_time": None,
+         "x": np.float32(5.0), "final_obs": frame + 1, "final_info": {"lap": 4, "t": 8.0,
+                                                                      "extra": "x"}},
+    ]
+    expected = _gymnasium_infos(per_env)
+    _assert_same_infos(stack_columns(info_columns(per_env)), expected)
+    # two worker groups (1 + 3, 2 + 2, 3 + 1 cars): merged as if all were stacked at once
+    for cut in (1, 2, 3):
+        parts = [info_columns(per_env[:cut]), info_columns(per_env[cut:])]
+        _assert_same_infos(stack_columns(concat_columns(parts, [cut, len(per_env) - cut])),
+                           expected)

@@ -124,9 +124,16 @@ class ViewRenderer:
         self.v0 = self.height * car_row_frac
         self._ratio = image.ppm / self.ppm_view
         self._out = np.empty((self.height, self.width, 3), dtype=np.uint8)
-        self._sprite_mask, self._sprite_rgb = self._car_sprite(car)
+        mask, sprite = self._car_sprite(car)
+        # the sprite's bounding box: a masked copy of it is cheaper than indexing the whole view
+        rows, cols = np.nonzero(mask)
+        self._box = (slice(rows.min(), rows.max() + 1), slice(cols.min(), cols.max() + 1))
+        self._box_mask = mask[self._box][..., None]  # (h, w, 1) bool
+        self._box_rgb = sprite[self._box]  # (h, w, 3) uint8
 
     def _car_sprite(self, car: CarSpec) -> tuple[NDArray[np.bool_], Image]:
+        """The car's pixels in the view: a (height, width) bool mask and the full-size
+        (height, width, 3) uint8 canvas they are painted on."""
         canvas = np.zeros((self.height, self.width, 3), dtype=np.uint8)
         mask = np.zeros((self.height, self.width), dtype=np.uint8)
         half_w = car.width_m / 2 * self.ppm_view
@@ -144,7 +151,7 @@ class ViewRenderer:
         if not m.any():  # a tiny view: at least one pixel marks the car
             m[int(self.v0), int(self.u0)] = True
             canvas[int(self.v0), int(self.u0)] = CAR_RGB
-        return m, canvas[m]
+        return m, canvas
 
     def matrix(self, x_m: float, y_m: float, heading_rad: float) -> NDArray[np.float64]:
         """The 2x3 map from view pixels (col, row) to track-image pixels (col, row)."""
@@ -160,5 +167,5 @@ class ViewRenderer:
                        (self.width, self.height), dst=self._out,
                        flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
                        borderMode=cv2.BORDER_CONSTANT, borderValue=GRASS_RGB)
-        self._out[self._sprite_mask] = self._sprite_rgb
+        np.copyto(self._out[self._box], self._box_rgb, where=self._box_mask)
         return self._out
