@@ -4,7 +4,9 @@
 
 Inputs (all in results/): ``mujoco_fig6.csv`` (Fig. 6), every ``racing_*_seed*/`` run folder
 (``metrics.csv`` + ``config.json``, copied from ``runs/``) and the diagnostic runs in
-``racing_probes/`` (the same files; each folder's ``config.json`` is its whole command).
+``racing_probes/`` (the same files; each folder's ``config.json`` is its whole command), the
+ablation's and the peers' trial folders (``racing_ablation/``, ``racing_peers/``: the layout
+of ``--out``, with its ``ablation.json`` / ``peers.json``).
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from regq_agent.experiments.fig6 import plot_fig6
+from regq_agent.experiments.peers import aggregate_peers, summarise
 from regq_agent.experiments.plots import plot_epochs
 from regq_agent.experiments.sweep import (
     aggregate,
@@ -203,6 +206,38 @@ def efficiency_table(sweep: Path, rows: list[dict], verbose: bool = False) -> st
     return "\n".join([*lines, "", "Mean % of the bot by samples learned from:", "", *pivot])
 
 
+def peers_table(rows: list[dict]) -> str:
+    """The peer comparison from ``aggregate_peers``'s rows: % of the bot's mean (mean +- std
+    over seeds) per method at each sample count on the training track, the held-out tracks at
+    the last epoch, and the methods ranked by their best mean after epoch 0."""
+    stats = summarise(rows)
+    train = sorted({r["track"] for r in rows if int(r["epoch"]) == 0})
+    track = train[0] if train else "default"
+    samples = sorted({s for (_, t, s) in stats if t == track})
+    held = sorted({t for (_, t, _) in stats if t != track})
+    methods = list(dict.fromkeys(r["method"] for r in rows))
+    last = {m: max(s for (me, t, s) in stats if me == m and t == track) for m in methods}
+    head = (["method"] + [f"{n:,} samples" for n in samples]
+            + [f"{t} (last epoch)" for t in held] + ["seeds"])
+    lines = ["| " + " | ".join(head) + " |", "|---|" + "---:|" * (len(head) - 1)]
+    ranked = []
+    for m in methods:
+        cells = []
+        for n in samples:
+            got = stats.get((m, track, n))
+            cells.append(f"{got[0]:.1f} +- {got[1]:.1f}" if got else "")
+        for t in held:
+            got = stats.get((m, t, last[m]))
+            cells.append(f"{got[0]:.1f} +- {got[1]:.1f}" if got else "")
+        seeds = " ".join(sorted({str(r["seed"]) for r in rows if r["method"] == m}))
+        lines.append(f"| {m} | " + " | ".join(cells) + f" | {seeds} |")
+        rl = [stats[(m, track, n)][0] for n in samples if n > 0 and (m, track, n) in stats]
+        if rl:
+            ranked.append((max(rl), m))
+    ranking = ", ".join(f"{m} {v:.1f}" for v, m in sorted(ranked, reverse=True))
+    return "\n".join([*lines, "", f"Best mean after epoch 0, ranked: {ranking}."])
+
+
 def main() -> None:
     argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0]).parse_args()
     fig6 = HERE / "mujoco_fig6.csv"
@@ -219,6 +254,10 @@ def main() -> None:
         print("\n## Racing, ablation of the default RL stage (-> racing_ablation.csv)\n")
         print(ablation_table(aggregate_ablation(HERE / "racing_ablation",
                                                 HERE / "racing_ablation.csv")))
+    if (HERE / "racing_peers" / "peers.json").exists():
+        print("\n## Racing, peers on the same labels (racing_peers/ -> racing_peers.csv + "
+              "png)\n")
+        print(peers_table(aggregate_peers(HERE / "racing_peers", HERE / "racing_peers.csv")))
     sweep = HERE / "racing_sweep"
     if (sweep / "sweep.json").exists():
         print("\n## Racing, alpha sweep (racing_sweep/ -> racing_alpha_sweep.csv + plots)\n")
