@@ -252,7 +252,8 @@ def ablate(base: RacingConfig, variants: Sequence[str], seeds: Sequence[int], ou
 def aggregate_ablation(out: Path, table: Path | None = None) -> list[dict[str, Any]]:
     """One row per variant: the RL stage's gain over the pretrained actor, in points of the
     bot's mean, per seed then mean and std over seeds (each seed against its own epoch 0 on the
-    same episode seeds): at the best epoch after epoch 0 and at the last epoch."""
+    same episode seeds): at the best epoch after epoch 0 and at the last epoch. Only trials
+    with all of the base's epochs count; longer trials count up to the base's epochs."""
     spec = json.loads((out / "ablation.json").read_text())
     base = RacingConfig.from_dict(spec["base"])
     rows = []
@@ -266,7 +267,7 @@ def aggregate_ablation(out: Path, table: Path | None = None) -> list[dict[str, A
             bot_mean = float(np.mean([b.total_reward for b in bot]))
             means = {e: 100 * float(np.mean([r.total_reward for r in tests if r.epoch == e]))
                      / bot_mean for e in sorted({r.epoch for r in tests if r.epoch <= base.epochs})}
-            if len(means) < 2:
+            if len(means) < base.epochs + 1:  # unfinished: left out until it has every epoch
                 continue
             used.append(seed)
             pre.append(means[0])
