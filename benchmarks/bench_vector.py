@@ -3,7 +3,8 @@
     python benchmarks/bench_vector.py [--sizes 8 32] [--steps 8000] [--repeats 2]
 
 Every contender runs ``RegQRacing-v0`` with its default kwargs and random steering: the native
-vector env in one process (``num_workers=1``) and over two workers (``num_workers=2``), and
+vector env in one process (``num_workers=1``) and over two processes (``num_workers=2``, with
+the worker polling between steps, the default, and sleeping at once, ``worker_spin_s=0``), and
 ``SyncVectorEnv`` / ``AsyncVectorEnv`` (shared memory) of N single envs, each through
 ``gym.make_vec``. Steady state only: construction and 20 warm-up steps are outside the timer;
 the timed window is ``--steps`` agent steps (``steps / N`` vector steps). Contenders alternate,
@@ -24,6 +25,8 @@ import regq_envs  # noqa: F401
 
 CONTENDERS = {"native": ("vector_entry_point", {"num_workers": 1}),
               "native, 2 workers": ("vector_entry_point", {"num_workers": 2}),
+              "native, 2 workers, no spin": ("vector_entry_point",
+                                             {"num_workers": 2, "worker_spin_s": 0.0}),
               "sync": ("sync", {}), "async": ("async", {})}
 
 
@@ -55,13 +58,13 @@ def main() -> None:
         for r in range(a.repeats):
             for name, (mode, extra) in CONTENDERS.items():
                 rates[name].append(agent_steps_per_s(mode, extra, n, a.steps))
-                print(f"  N={n} trial {r + 1}: {name:18s} {rates[name][-1]:9.0f}", flush=True)
+                print(f"  N={n} trial {r + 1}: {name:27s} {rates[name][-1]:9.0f}", flush=True)
         med = {c: statistics.median(v) for c, v in rates.items()}
         best_peer = max(med["sync"], med["async"])
         for name, v in rates.items():
-            print(f"N={n:3d} {name:18s} median {med[name]:9.0f}  min {min(v):9.0f} agent steps/s")
+            print(f"N={n:3d} {name:27s} median {med[name]:9.0f}  min {min(v):9.0f} agent steps/s")
             rec.add(f"N={n} {name}, agent steps/s", med[name])
-        for name in ("native", "native, 2 workers"):
+        for name in ("native", "native, 2 workers", "native, 2 workers, no spin"):
             ratio = med[name] / best_peer
             print(f"N={n:3d} {name} / best of sync, async: {ratio:.2f}x")
             rec.add(f"N={n} ratio {name} / best of sync, async", ratio)
