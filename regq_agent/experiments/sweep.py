@@ -63,6 +63,12 @@ ABLATIONS: dict[str, tuple[str, dict[str, Any]]] = {
         "explore_episodes": 2, "rl_soft_update": 0.001}),
     "explore_ema": ("+2 exploration episodes and the 0.01 EMA together", {
         "explore_episodes": 2, "rl_soft_update": 0.01}),
+    "explore_alpha_1": ("+2 exploration episodes, alpha 1: the critic's term, now fed "
+                        "action variation, about as strong as the regulariser", {
+                            "explore_episodes": 2, "alpha": 1.0}),
+    "explore_lr_1e-4": ("+2 exploration episodes, actor lr 1e-4 (the dataset share kept): a "
+                        "step large enough to undo the under-steering", {
+                            "explore_episodes": 2, "actor_lr": 1e-4}),
 }
 
 
