@@ -254,6 +254,13 @@ def main() -> None:
         print("\n## Racing, ablation of the default RL stage (-> racing_ablation.csv)\n")
         print(ablation_table(aggregate_ablation(HERE / "racing_ablation",
                                                 HERE / "racing_ablation.csv")))
+        spec = json.loads((HERE / "racing_ablation" / "ablation.json").read_text())
+        longer = sorted(p for p in (HERE / "racing_ablation").glob("seed*/ablation_*")
+                        if json.loads((p / "config.json").read_text())["epochs"]
+                        > spec["base"]["epochs"])
+        if longer:
+            print(f"\n## Racing, ablation trials run past {spec['base']['epochs']} epochs\n")
+            print(default_runs_table(longer))
     if (HERE / "racing_peers" / "peers.json").exists():
         print("\n## Racing, peers on the same labels (racing_peers/ -> racing_peers.csv + "
               "png)\n")
