@@ -153,11 +153,16 @@ def default_runs_table(runs: list[Path]) -> str:
 def ablation_table(rows: list[dict]) -> str:
     """The ablation of the default RL stage, from ``aggregate_ablation``'s rows."""
     lines = ["| variant | what | seeds | pretrained | best after epoch 0 | gain (+- std) | "
-             "last epoch | last - pretrained (+- std) |", "|---|---|---|---:|---:|---:|---:|---:|"]
-    lines += [f"| {r['variant']} | {r['what']} | {r['seeds']} | {r['pct_pretrained_mean']} | "
-              f"{r['pct_best_mean_rl']} | {r['gain_best_rl']:+} +- {r['gain_best_rl_std']} | "
-              f"{r['pct_last_mean']} | {r['gain_last']:+} +- {r['gain_last_std']} |"
-              for r in rows]
+             "last epoch | last - pretrained (+- std) | same episodes: seeds, best gain, "
+             "last gain |", "|---|---|---|---:|---:|---:|---:|---:|---:|"]
+    for r in rows:
+        fixed = (f"{r['seeds_vs_fixed']}: {r['gain_best_vs_fixed']:+} +- "
+                 f"{r['gain_best_vs_fixed_std']}, {r['gain_last_vs_fixed']:+} +- "
+                 f"{r['gain_last_vs_fixed_std']}" if r["seeds_vs_fixed"] else "")
+        lines.append(f"| {r['variant']} | {r['what']} | {r['seeds']} | "
+                     f"{r['pct_pretrained_mean']} | {r['pct_best_mean_rl']} | "
+                     f"{r['gain_best_rl']:+} +- {r['gain_best_rl_std']} | {r['pct_last_mean']} | "
+                     f"{r['gain_last']:+} +- {r['gain_last_std']} | {fixed} |")
     return "\n".join(lines)
 
 

@@ -132,3 +132,40 @@ def test_ablation_reports_each_seeds_gain_over_its_own_pretrained_actor(tmp_path
 def test_sweep_table_has_the_pretrained_column(tmp_path):
     rows = sweep(TINY.replace(epochs=1), [0.25], [0], tmp_path)
     assert rows[0]["pct_pretrained_mean"] != "" and rows[0]["pct_pretrained_mean"] > 0
+
+
+def _write_trial(folder, rounds, bot=100.0):
+    """A trial folder's metrics.csv: the bot's two baseline episodes, then epoch -> returns."""
+    folder.mkdir(parents=True)
+    lines = ["epoch,episode,seed,total_reward,steps,recoveries,laps",
+             f"-1,0,0,{bot},10,0,0", f"-1,1,1,{bot},10,0,0"]
+    lines += [f"{e},{k},{100 * e + k},{x},10,0,0" for e, xs in rounds.items()
+              for k, x in enumerate(xs)]
+    (folder / "metrics.csv").write_text("\n".join(lines) + "\n")
+
+
+def test_ablation_gain_over_the_fixed_pretrained_actor_on_the_same_episode_seeds(tmp_path):
+    from regq_agent.experiments.sweep import PRETRAINED_ROUNDS, aggregate_ablation
+
+    base = TINY.replace(epochs=2)
+    (tmp_path / "ablation.json").write_text(json.dumps(
+        {"variants": ["default"], "seeds": [0, 1], "base": base.to_dict()}))
+    trial = {0: [80.0, 82.0], 1: [90.0, 88.0], 2: [70.0, 72.0]}
+    for seed in (0, 1):
+        _write_trial(tmp_path / f"seed{seed}" / "ablation_default", trial)
+    # seed 0: its pretrained actor on every epoch's seeds (epoch 0 = the trial's own round);
+    # seed 1: a different pretrained actor (epoch 0 differs), which must not count
+    for seed, e0 in ((0, [82.0, 80.0]), (1, [60.0, 61.0])):
+        rows = [f"x,1.0,{e},{k},0,{x},0,0,0" for e, xs in
+                {0: e0, 1: [85.0, 85.0], 2: [75.0, 75.0]}.items() for k, x in enumerate(xs)]
+        (tmp_path / f"seed{seed}" / PRETRAINED_ROUNDS).write_text(
+            "run,gain,epoch,episode,seed,total_reward,pct_of_bot,mean_pct,mean_abs_action\n"
+            + "\n".join(rows) + "\n")
+    (row,) = aggregate_ablation(tmp_path)
+    assert row["seeds"] == "0 1"
+    assert row["gain_best_rl"] == pytest.approx(8.0)  # epoch 1's 89 against epoch 0's 81
+    assert row["gain_last"] == pytest.approx(-10.0)
+    assert row["seeds_vs_fixed"] == "0"
+    assert row["gain_best_vs_fixed"] == pytest.approx(4.0)  # epoch 1: 89 against 85
+    assert row["gain_last_vs_fixed"] == pytest.approx(-4.0)  # epoch 2: 71 against 75
+    assert row["gain_best_vs_fixed_std"] == 0.0

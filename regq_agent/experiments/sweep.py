@@ -233,7 +233,32 @@ def aggregate(out: Path, table: Path | None = None) -> list[dict[str, Any]]:
 
 ABLATION_COLUMNS = ("variant", "what", "seeds", "epochs", "pct_pretrained_mean",
                     "pct_best_mean_rl", "gain_best_rl", "gain_best_rl_std", "pct_last_mean",
-                    "gain_last", "gain_last_std")
+                    "gain_last", "gain_last_std", "seeds_vs_fixed", "gain_best_vs_fixed",
+                    "gain_best_vs_fixed_std", "gain_last_vs_fixed", "gain_last_vs_fixed_std")
+#: A seed's pretrained actor, unchanged, driven on every epoch's episode seeds (written by
+#: ``python results/output_gain.py --run <out>/seed<S>/pretrained --gains 1 --epochs 0 1 ...
+#: --out <out>/seed<S>/pretrained_rounds.csv``): the same-seeds baseline of each epoch.
+PRETRAINED_ROUNDS = "pretrained_rounds.csv"
+
+
+def _fixed_rounds(out: Path, seed: int) -> dict[int, list[float]]:
+    """Epoch -> the episode returns of the seed's unchanged pretrained actor on that epoch's
+    episode seeds ({} without a ``pretrained_rounds.csv``)."""
+    path = out / f"seed{seed}" / PRETRAINED_ROUNDS
+    if not path.exists():
+        return {}
+    rounds: dict[int, list[float]] = {}
+    with path.open(newline="") as f:
+        for r in csv.DictReader(f):
+            if float(r["gain"]) == 1.0:
+                rounds.setdefault(int(r["epoch"]), []).append(float(r["total_reward"]))
+    return rounds
+
+
+def _mean_std(values: list[float]) -> tuple[float | str, float | str]:
+    if not values:
+        return "", ""
+    return round(float(np.mean(values)), 2), round(float(np.std(values)), 2)
 
 
 def ablate(base: RacingConfig, variants: Sequence[str], seeds: Sequence[int], out: Path,
@@ -259,26 +284,44 @@ def aggregate_ablation(out: Path, table: Path | None = None) -> list[dict[str, A
     """One row per variant: the RL stage's gain over the pretrained actor, in points of the
     bot's mean, per seed then mean and std over seeds (each seed against its own epoch 0 on the
     same episode seeds): at the best epoch after epoch 0 and at the last epoch. Only trials
-    with all of the base's epochs count; longer trials count up to the base's epochs."""
+    with all of the base's epochs count; longer trials count up to the base's epochs.
+
+    Where ``<out>/seed<S>/pretrained_rounds.csv`` holds the seed's unchanged pretrained actor
+    driven on every epoch's episode seeds (:data:`PRETRAINED_ROUNDS`), the ``*_vs_fixed``
+    columns give each epoch's gain over that actor on the same episodes instead of over epoch 0
+    (which took other episode seeds), for the trials whose epoch 0 it reproduces."""
     spec = json.loads((out / "ablation.json").read_text())
     base = RacingConfig.from_dict(spec["base"])
     rows = []
+    fixed = {seed: _fixed_rounds(out, seed) for seed in spec["seeds"]}
     for v in spec["variants"]:
         pre, best, last, used = [], [], [], []
+        fixed_seeds, best_fixed, last_fixed = [], [], []
         for seed in spec["seeds"]:
             run = trial_dir(out, f"ablation_{v}", seed)
             if not (run / "metrics.csv").exists():
                 continue
             bot, tests = read_metrics(run)
             bot_mean = float(np.mean([b.total_reward for b in bot]))
-            means = {e: 100 * float(np.mean([r.total_reward for r in tests if r.epoch == e]))
-                     / bot_mean for e in sorted({r.epoch for r in tests if r.epoch <= base.epochs})}
+            returns = {e: [r.total_reward for r in tests if r.epoch == e]
+                       for e in sorted({r.epoch for r in tests if r.epoch <= base.epochs})}
+            means = {e: 100 * float(np.mean(x)) / bot_mean for e, x in returns.items()}
             if len(means) < base.epochs + 1:  # unfinished: left out until it has every epoch
                 continue
             used.append(seed)
             pre.append(means[0])
             best.append(max(m for e, m in means.items() if e >= 1))
             last.append(means[max(means)])
+            rounds = fixed[seed]
+            # the same-seeds baseline counts only if it is this trial's pretrained actor: its
+            # epoch-0 round must be the trial's own, episode for episode
+            if (all(e in rounds for e in means) and len(rounds[0]) == len(returns[0])
+                    and np.allclose(sorted(rounds[0]), sorted(returns[0]), atol=0.1)):
+                diff = {e: m - 100 * float(np.mean(rounds[e])) / bot_mean
+                        for e, m in means.items()}
+                fixed_seeds.append(seed)
+                best_fixed.append(max(d for e, d in diff.items() if e >= 1))
+                last_fixed.append(diff[max(diff)])
         if not used:
             continue
         gain_best, gain_last = np.subtract(best, pre), np.subtract(last, pre)
@@ -292,6 +335,11 @@ def aggregate_ablation(out: Path, table: Path | None = None) -> list[dict[str, A
             "pct_last_mean": round(float(np.mean(last)), 2),
             "gain_last": round(float(gain_last.mean()), 2),
             "gain_last_std": round(float(gain_last.std()), 2),
+            "seeds_vs_fixed": " ".join(map(str, fixed_seeds)),
+            "gain_best_vs_fixed": _mean_std(best_fixed)[0],
+            "gain_best_vs_fixed_std": _mean_std(best_fixed)[1],
+            "gain_last_vs_fixed": _mean_std(last_fixed)[0],
+            "gain_last_vs_fixed_std": _mean_std(last_fixed)[1],
         })
     write_csv(table or out / "racing_ablation.csv", ABLATION_COLUMNS, rows)
     return rows
