@@ -136,3 +136,45 @@ def test_batched_infos_match_gymnasiums_add_info():
         parts = [info_columns(per_env[:cut]), info_columns(per_env[cut:])]
         _assert_same_infos(stack_columns(concat_columns(parts, [cut, len(per_env) - cut])),
                            expected)
+
+
+def test_forked_workers_start_after_the_parent_used_its_thread_pools():
+    """Workers forked from a process whose torch and OpenCV thread pools have run (a training
+    script's) must step: a worker that called cv2.setNumThreads waited forever. Runs in a
+    fresh interpreter with a timeout, so that a hang fails instead of stalling the suite."""
+    import subprocess
+    import sys
+
+    code = (
+        "import cv2, numpy as np, torch, gymnasium as gym, regq_envs\n"
+        "torch.set_num_threads(2)\n"
+        "x = torch.randn(512, 512)\n"
+        "for _ in range(5):\n"
+        "    x @ x  # the parent's thread pools at work\n"
+        "big = np.zeros((2000, 2000, 3), np.uint8)\n"
+        "for _ in range(5):\n"
+        "    cv2.warpAffine(big, np.eye(2, 3), (2000, 2000))\n"
+        "envs = gym.make_vec('RegQRacing-v0', num_envs=2, vectorization_mode="
+        "'vector_entry_point', num_workers=2, obs_size=48)\n"
+        "envs.reset(seed=0)\n"
+        "envs.step(np.zeros((2, 1), np.float32))\n"
+        "envs.close()\n"
+        "print('ok')\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip().endswith("ok")
+
+
+def test_spawned_workers_give_the_same_steps():
+    kw = {"num_envs": 2, "vectorization_mode": "vector_entry_point", "max_episode_steps": 20,
+          **KW}
+    fork = gym.make_vec("RegQRacing-v0", num_workers=2, **kw)
+    spawn = gym.make_vec("RegQRacing-v0", num_workers=2, context="spawn", **kw)
+    (obs_f, info_f), (obs_s, info_s) = fork.reset(seed=4), spawn.reset(seed=4)
+    _assert_same_step((obs_f, 0, 0, 0, info_f), (obs_s, 0, 0, 0, info_s))
+    for k in range(25):
+        a = np.full((2, 1), 0.3 * np.sin(k), np.float32)
+        _assert_same_step(fork.step(a), spawn.step(a))
+    fork.close()
+    spawn.close()

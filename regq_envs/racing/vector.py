@@ -28,7 +28,6 @@ from multiprocessing.connection import Connection
 from multiprocessing.shared_memory import SharedMemory
 from typing import Any, ClassVar
 
-import cv2
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
@@ -193,9 +192,8 @@ def _next_command(conn: Connection, spin_s: float) -> tuple[Any, ...]:
 def _worker(conn: Connection, shm_name: str, shape: tuple[int, ...], lo: int, hi: int,
             max_steps: int | None, kwargs: dict[str, Any], same_step: bool,
             spin_s: float) -> None:
-    # one thread per worker: the processes already use the cores, and OpenCV's own thread
-    # pool would only contend with them (this process is ours, so the setting is ours to make)
-    cv2.setNumThreads(1)
+    # (no cv2.setNumThreads here: in a forked child it waits for the parent's pool threads,
+    # which the fork did not copy, forever)
     shm = SharedMemory(name=shm_name)
     obs = np.ndarray(shape, dtype=np.uint8, buffer=shm.buf)[lo:hi]
     cars = _Cars(hi - lo, max_steps, kwargs, same_step)
@@ -229,6 +227,8 @@ class RegQRacingVectorEnv(VectorEnv):
             ``infos["final_info"]``, the reset observation returned at once).
         worker_spin_s: how long a subprocess polls for the next step before it sleeps,
             seconds (0: it sleeps at once and leaves its core to others between steps).
+        context: the workers' ``multiprocessing`` start method (``None``: the platform's
+            default; as ``AsyncVectorEnv``'s ``context``).
         **kwargs: ``RegQRacing``'s arguments, the same for every car.
     """
 
@@ -237,7 +237,8 @@ class RegQRacingVectorEnv(VectorEnv):
 
     def __init__(self, num_envs: int, num_workers: int = 1, max_episode_steps: int | None = 3000,
                  autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
-                 worker_spin_s: float = 0.002, **kwargs: Any) -> None:
+                 worker_spin_s: float = 0.002, context: str | None = None,
+                 **kwargs: Any) -> None:
         if not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
         if not isinstance(num_workers, int) or not 1 <= num_workers <= num_envs:
@@ -272,7 +273,7 @@ class RegQRacingVectorEnv(VectorEnv):
             return
         self._shm = SharedMemory(create=True, size=int(np.prod(self._shape)))
         self._obs = np.ndarray(self._shape, dtype=np.uint8, buffer=self._shm.buf)
-        ctx = mp.get_context()
+        ctx = mp.get_context(context)
         for lo, hi in self._slices[1:]:
             parent, child = ctx.Pipe()
             proc = ctx.Process(target=_worker, daemon=True, args=(
