@@ -23,6 +23,7 @@ from regq_agent.experiments.fig6 import plot_fig6
 from regq_agent.experiments.peers import aggregate_peers, summarise
 from regq_agent.experiments.plots import plot_epochs
 from regq_agent.experiments.sweep import (
+    PRETRAINED_ROUNDS,
     aggregate,
     aggregate_ablation,
     best_alpha_key,
@@ -150,6 +151,33 @@ def default_runs_table(runs: list[Path]) -> str:
     return "\n".join(lines)
 
 
+def epochs_table(runs: list[Path]) -> str:
+    """Each trial's mean per epoch (% of the bot's mean) and, where its seed folder has the
+    unchanged pretrained actor's rounds (``pretrained_rounds.csv``, the same episode seeds),
+    each epoch's difference from it in points."""
+    lines = ["| trial | seed | % of the bot per epoch (0, 1, ...) | minus the unchanged "
+             "pretrained actor on the same episodes |", "|---|---:|---|---|"]
+    for run in runs:
+        bot, tests = read_metrics(run)
+        bot_mean = float(np.mean([r.total_reward for r in bot]))
+        returns = {e: [r.total_reward for r in tests if r.epoch == e]
+                   for e in sorted({r.epoch for r in tests})}
+        means = {e: 100 * float(np.mean(x)) / bot_mean for e, x in returns.items()}
+        fixed: dict[int, list[float]] = defaultdict(list)
+        path = run.parent / PRETRAINED_ROUNDS
+        for r in (csv.DictReader(path.open()) if path.exists() else []):
+            if float(r["gain"]) == 1.0:
+                fixed[int(r["epoch"])].append(float(r["total_reward"]))
+        same = (all(e in fixed for e in means)
+                and np.allclose(sorted(fixed[0]), sorted(returns[0]), atol=0.1))
+        diffs = (", ".join(f"{m - 100 * np.mean(fixed[e]) / bot_mean:+.1f}"
+                           for e, m in means.items() if e >= 1) if same else "")
+        seed = json.loads((run / "config.json").read_text())["seed"]
+        lines.append(f"| {run.name} | {seed} | "
+                     + ", ".join(f"{m:.1f}" for m in means.values()) + f" | {diffs} |")
+    return "\n".join(lines)
+
+
 def ablation_table(rows: list[dict]) -> str:
     """The ablation of the default RL stage, from ``aggregate_ablation``'s rows."""
     lines = ["| variant | what | seeds | pretrained | best after epoch 0 | gain (+- std) | "
@@ -260,12 +288,12 @@ def main() -> None:
         print(ablation_table(aggregate_ablation(HERE / "racing_ablation",
                                                 HERE / "racing_ablation.csv")))
         spec = json.loads((HERE / "racing_ablation" / "ablation.json").read_text())
+        epochs = spec["base"]["epochs"]
         longer = sorted(p for p in (HERE / "racing_ablation").glob("seed*/ablation_*")
-                        if json.loads((p / "config.json").read_text())["epochs"]
-                        > spec["base"]["epochs"])
+                        if max(r.epoch for r in read_metrics(p)[1]) > epochs)
         if longer:
-            print(f"\n## Racing, ablation trials run past {spec['base']['epochs']} epochs\n")
-            print(default_runs_table(longer))
+            print(f"\n## Racing, ablation trials run past {epochs} epochs\n")
+            print(epochs_table(longer))
     if (HERE / "racing_peers" / "peers.json").exists():
         print("\n## Racing, peers on the same labels (racing_peers/ -> racing_peers.csv + "
               "png)\n")
