@@ -175,3 +175,55 @@ def test_diagnostics_are_written_and_finite(tmp_path):
         curves = list(csv.DictReader(f))
     assert len(curves) == 3 * 4 * len(CURVE_ACTIONS)
     assert (run / "critic_q.png").stat().st_size > 0
+
+
+def _weights(module):
+    return [p.detach().clone() for p in module.parameters()]
+
+
+def test_keep_best_restores_the_best_tested_actor_and_its_adam_state(tmp_path):
+    run = greedy.Run(TINY.replace(rl_keep_best=True, rl_soft_update=0.5), tmp_path)
+    run._start_acting()  # a separate acting actor, as after pretraining
+
+    def update():  # one Adam step of the learner, and the acting actor moved towards it
+        run.actor_opt.zero_grad()
+        run.actor(torch.randn(4, 16), torch.randn(4, 16)).sum().backward()
+        run.actor_opt.step()
+        with torch.no_grad():
+            for p_act, p in zip(run.acting.parameters(), run.actor.parameters(), strict=True):
+                p_act.lerp_(p, 0.5)
+
+    update()
+    assert run.keep_or_restore(0, 10.0) is False  # the first round is kept
+    kept, kept_acting = _weights(run.actor), _weights(run.acting)
+    kept_step = copy.deepcopy(run.actor_opt.state_dict()["state"])
+    update()
+    assert run.keep_or_restore(1, 5.0) is True  # worse: the epoch-0 actor comes back
+    for a, b in zip(_weights(run.actor), kept, strict=True):
+        assert torch.equal(a, b)
+    for a, b in zip(_weights(run.acting), kept_acting, strict=True):
+        assert torch.equal(a, b)
+    state = run.actor_opt.state_dict()["state"]
+    assert all(torch.equal(state[k]["exp_avg"], kept_step[k]["exp_avg"]) for k in state)
+    assert (run.state.best_epoch, run.state.best_mean) == (0, 10.0)
+    update()
+    assert run.keep_or_restore(2, 10.0) is True  # a tie is not better
+    update()
+    assert run.keep_or_restore(3, 12.0) is False
+    assert (run.state.best_epoch, run.state.best_mean) == (3, 12.0)
+
+
+@pytest.mark.slow
+def test_keep_best_run_ends_with_the_best_tested_actor(tmp_path):
+    out = tmp_path / "run"
+    summary = greedy.train(TINY.replace(rl_keep_best=True), out)
+    log = summary["stages"]["epoch_log"]
+    means = [e["mean_reward"] for e in log]
+    best = max(range(len(means)), key=lambda e: (means[e], -e))  # the first of the best
+    assert log[-1]["kept_epoch"] == best
+    assert [e["restored"] for e in log] == [
+        e > 0 and means[e] <= max(means[:e]) for e in range(len(means))]
+    ck = torch.load(out / greedy.CHECKPOINT, weights_only=False)
+    assert ck["state"]["best_epoch"] == best
+    for name, value in ck["best"]["actor"].items():
+        assert torch.equal(ck["actor"][name], value)  # the saved actor is the kept one

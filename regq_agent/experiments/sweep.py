@@ -66,6 +66,10 @@ ABLATIONS: dict[str, tuple[str, dict[str, Any]]] = {
     "explore_alpha_1": ("+2 exploration episodes, alpha 1: the critic's term, now fed "
                         "action variation, about as strong as the regulariser", {
                             "explore_episodes": 2, "alpha": 1.0}),
+    "keep_best": ("keep the best-tested actor: restore it after a test round below the "
+                  "best so far", {"rl_keep_best": True}),
+    "explore_keep_best": ("+2 exploration episodes, keeping the best-tested actor", {
+        "explore_episodes": 2, "rl_keep_best": True}),
     "explore_lr_1e-4": ("+2 exploration episodes, actor lr 1e-4 (the dataset share kept): a "
                         "step large enough to undo the under-steering", {
                             "explore_episodes": 2, "actor_lr": 1e-4}),

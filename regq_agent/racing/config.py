@@ -195,6 +195,12 @@ class RacingConfig:
     critic_layer_norm: bool = _f(
         False, "layer normalisation after each hidden layer of the critic (a deviation)"
     )
+    rl_keep_best: bool = _f(
+        False, "after each test round, keep the actor only if its round's mean beats every "
+        "earlier round's; otherwise restore the best-tested actor (learner, acting actor and "
+        "their Adam state) before the epoch's updates; the critic and replay keep everything "
+        "(a deviation; paper: off)"
+    )
     method: str = _f(
         "regq", "the actor's learning rule: regq (the paper's eq. (4)), or a peer method on the "
         "same labels, critic and budget (regq_agent.peers): dagger (regression on the "
@@ -484,7 +490,7 @@ def parse_config(argv: Sequence[str] | None = None) -> RacingConfig:
 RL_OPTIONS = ("rho_form", "weight_form", "boundary_weight", "critic_warmup_steps",
               "actor_dataset_share", "actor_lr_warmup_steps", "rl_soft_update",
               "explore_episodes", "explore_steer_noise", "critic_layer_norm", "method",
-              "td3bc_lambda")
+              "td3bc_lambda", "rl_keep_best")
 
 
 def check_compatible(cfg: RacingConfig, other: RacingConfig, source: object,

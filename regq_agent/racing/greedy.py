@@ -127,6 +127,8 @@ class RunState:
     probe_states: dict[str, Tensor] | None = None  #: the Q(x, a) plot's fixed states
     explore_samples: int = 0  #: env steps of the exploration episodes
     dataset_in_replay: int | None = None  #: dataset transitions put in the replay, if any
+    best_epoch: int | None = None  #: rl_keep_best: the epoch whose tested actor is kept
+    best_mean: float | None = None  #: rl_keep_best: that epoch's mean test reward
 
     def done(self, stage: str) -> bool:
         """Whether ``stage`` (one of STAGES) has finished."""
@@ -166,6 +168,7 @@ class Run:
         self.state = RunState()
         self.acting = self.actor
         self.proposer: Actor | None = None  # ibrl: the frozen pretrained actor
+        self.best: dict[str, Any] | None = None  # rl_keep_best: the kept actor's state
 
     def restore(self, source: Path, same_run: bool) -> None:
         """Load a checkpoint: this run's own (resume) or another run's pretrained actor."""
@@ -185,6 +188,7 @@ class Run:
             self.gen.set_state(ck["gen"])
             if ck.get("proposer") is not None:
                 self.start_proposer(ck["proposer"])
+            self.best = ck.get("best")
             return
         if self.state.stage != "pretrain":
             raise UsageError(f"{source} is at stage {self.state.stage!r}; --init-from needs a "
@@ -222,7 +226,32 @@ class Run:
             "critic_opt": self.critic_opt.state_dict(), "actor_opt": self.actor_opt.state_dict(),
             "buffer": self.buffer.state_dict(), "gen": self.gen.get_state(),
             "proposer": None if self.proposer is None else self.proposer.state_dict(),
+            "best": self.best,
         }, self.out / CHECKPOINT)
+
+    def actor_state(self) -> dict[str, Any]:
+        """Copies of the learner's, the acting actor's and the actor optimiser's state."""
+        return copy.deepcopy({
+            "actor": self.actor.state_dict(), "actor_opt": self.actor_opt.state_dict(),
+            "acting": self.acting.state_dict() if self.acting is not self.actor else None})
+
+    def keep_or_restore(self, epoch: int, mean: float) -> bool:
+        """``rl_keep_best``: keep the actor just tested if ``mean`` beats every earlier
+        round's mean, else load the kept one back (learner, acting actor, Adam state).
+        Returns whether it restored. Repeating it for the same epoch (a resumed run) decides
+        the same, since only the end of the epoch is checkpointed after it."""
+        st = self.state
+        if st.best_mean is None or mean > st.best_mean:
+            st.best_epoch, st.best_mean = epoch, mean
+            self.best = self.actor_state()
+            return False
+        assert self.best is not None
+        kept = copy.deepcopy(self.best)
+        self.actor.load_state_dict(kept["actor"])
+        self.actor_opt.load_state_dict(kept["actor_opt"])
+        if kept["acting"] is not None:
+            self.acting.load_state_dict(kept["acting"])
+        return True
 
     def publish(self) -> dict[str, Any]:
         """Rewrite the run's result files from the state; returns the summary."""
@@ -380,6 +409,9 @@ def run_epoch(run: Run, envs: list[gym.Env], dataset: LabelledDataset, epoch: in
         np.mean([r.total_reward for r in round_.results]))}
     if not math.isnan(round_.il_share):
         entry["ibrl_il_share"] = round_.il_share
+    if cfg.rl_keep_best:
+        entry["restored"] = run.keep_or_restore(epoch, entry["mean_reward"])
+        entry["kept_epoch"] = st.best_epoch
     if epoch < cfg.epochs:  # the last round only measures the final actor
         t1 = time.perf_counter()
         warmup = cfg.critic_warmup_steps if epoch == 0 else 0
