@@ -42,13 +42,9 @@ class ScaledActor(nn.Module):
     def __init__(self, actor: nn.Module, gain: float) -> None:
         super().__init__()
         self.actor, self.gain = actor, gain
-        self.abs_sum, self.count = 0.0, 0
 
     def forward(self, feat: Tensor, prev_feat: Tensor) -> Tensor:
-        out = (self.gain * self.actor(feat, prev_feat)).clamp(-1.0, 1.0)
-        self.abs_sum += float(out.abs().sum())
-        self.count += out.numel()
-        return out
+        return (self.gain * self.actor(feat, prev_feat)).clamp(-1.0, 1.0)
 
 
 def _drive(cfg: RacingConfig, net: nn.Module, actor: nn.Module, gain: float, epoch: int,
@@ -60,7 +56,7 @@ def _drive(cfg: RacingConfig, net: nn.Module, actor: nn.Module, gain: float, epo
         round_ = run_test_episodes(cfg.replace(explore_episodes=0), envs, net, scaled, None,
                                    epoch=epoch)
     pcts = [100 * r.total_reward / bot for r in round_.results]
-    mean_abs = scaled.abs_sum / max(scaled.count, 1)
+    mean_abs = round_.mean_abs_action  # of the scaled actions the episodes drove
     print(f"epoch {epoch} seeds, gain {gain:g}: " + ", ".join(f"{x:.1f}" for x in pcts)
           + f"; mean {np.mean(pcts):.1f}% of the bot, mean |steering| {mean_abs:.4f}",
           flush=True)

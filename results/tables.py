@@ -23,10 +23,11 @@ from regq_agent.experiments.fig6 import plot_fig6
 from regq_agent.experiments.peers import aggregate_peers, summarise
 from regq_agent.experiments.plots import plot_epochs
 from regq_agent.experiments.sweep import (
-    PRETRAINED_ROUNDS,
     aggregate,
     aggregate_ablation,
     best_alpha_key,
+    fixed_baseline_applies,
+    fixed_rounds,
     sample_efficiency,
 )
 from regq_agent.mujoco.env import reference_mean_return
@@ -153,8 +154,8 @@ def default_runs_table(runs: list[Path]) -> str:
 
 def epochs_table(runs: list[Path]) -> str:
     """Each trial's mean per epoch (% of the bot's mean) and, where its seed folder has the
-    unchanged pretrained actor's rounds (``pretrained_rounds.csv``, the same episode seeds),
-    each epoch's difference from it in points."""
+    unchanged pretrained actor's rounds (``sweep.fixed_rounds``, the same episode seeds), each
+    epoch's difference from it in points."""
     lines = ["| trial | seed | % of the bot per epoch (0, 1, ...) | minus the unchanged "
              "pretrained actor on the same episodes |", "|---|---:|---|---|"]
     for run in runs:
@@ -163,15 +164,10 @@ def epochs_table(runs: list[Path]) -> str:
         returns = {e: [r.total_reward for r in tests if r.epoch == e]
                    for e in sorted({r.epoch for r in tests})}
         means = {e: 100 * float(np.mean(x)) / bot_mean for e, x in returns.items()}
-        fixed: dict[int, list[float]] = defaultdict(list)
-        path = run.parent / PRETRAINED_ROUNDS
-        for r in (csv.DictReader(path.open()) if path.exists() else []):
-            if float(r["gain"]) == 1.0:
-                fixed[int(r["epoch"])].append(float(r["total_reward"]))
-        same = (all(e in fixed for e in means)
-                and np.allclose(sorted(fixed[0]), sorted(returns[0]), atol=0.1))
+        fixed = fixed_rounds(run.parent)
         diffs = (", ".join(f"{m - 100 * np.mean(fixed[e]) / bot_mean:+.1f}"
-                           for e, m in means.items() if e >= 1) if same else "")
+                           for e, m in means.items() if e >= 1)
+                 if fixed_baseline_applies(fixed, returns) else "")
         seed = json.loads((run / "config.json").read_text())["seed"]
         lines.append(f"| {run.name} | {seed} | "
                      + ", ".join(f"{m:.1f}" for m in means.values()) + f" | {diffs} |")

@@ -245,10 +245,10 @@ ABLATION_COLUMNS = ("variant", "what", "seeds", "epochs", "pct_pretrained_mean",
 PRETRAINED_ROUNDS = "pretrained_rounds.csv"
 
 
-def _fixed_rounds(out: Path, seed: int) -> dict[int, list[float]]:
-    """Epoch -> the episode returns of the seed's unchanged pretrained actor on that epoch's
-    episode seeds ({} without a ``pretrained_rounds.csv``)."""
-    path = out / f"seed{seed}" / PRETRAINED_ROUNDS
+def fixed_rounds(seed_dir: Path) -> dict[int, list[float]]:
+    """Epoch -> the episode returns of a seed's unchanged pretrained actor on that epoch's
+    episode seeds, from ``seed_dir``'s :data:`PRETRAINED_ROUNDS` ({} without one)."""
+    path = seed_dir / PRETRAINED_ROUNDS
     if not path.exists():
         return {}
     rounds: dict[int, list[float]] = {}
@@ -257,6 +257,15 @@ def _fixed_rounds(out: Path, seed: int) -> dict[int, list[float]]:
             if float(r["gain"]) == 1.0:
                 rounds.setdefault(int(r["epoch"]), []).append(float(r["total_reward"]))
     return rounds
+
+
+def fixed_baseline_applies(rounds: dict[int, list[float]],
+                           returns: dict[int, list[float]]) -> bool:
+    """Whether ``rounds`` (:func:`fixed_rounds`) is the baseline of a trial with per-epoch
+    episode ``returns``: it covers every epoch, and its epoch-0 round is the trial's own,
+    episode for episode (the same pretrained actor)."""
+    return (all(e in rounds for e in returns) and len(rounds[0]) == len(returns[0])
+            and bool(np.allclose(sorted(rounds[0]), sorted(returns[0]), atol=0.1)))
 
 
 def _mean_std(values: list[float]) -> tuple[float | str, float | str]:
@@ -297,7 +306,7 @@ def aggregate_ablation(out: Path, table: Path | None = None) -> list[dict[str, A
     spec = json.loads((out / "ablation.json").read_text())
     base = RacingConfig.from_dict(spec["base"])
     rows = []
-    fixed = {seed: _fixed_rounds(out, seed) for seed in spec["seeds"]}
+    fixed = {seed: fixed_rounds(out / f"seed{seed}") for seed in spec["seeds"]}
     for v in spec["variants"]:
         pre, best, last, used = [], [], [], []
         fixed_seeds, best_fixed, last_fixed = [], [], []
@@ -317,10 +326,7 @@ def aggregate_ablation(out: Path, table: Path | None = None) -> list[dict[str, A
             best.append(max(m for e, m in means.items() if e >= 1))
             last.append(means[max(means)])
             rounds = fixed[seed]
-            # the same-seeds baseline counts only if it is this trial's pretrained actor: its
-            # epoch-0 round must be the trial's own, episode for episode
-            if (all(e in rounds for e in means) and len(rounds[0]) == len(returns[0])
-                    and np.allclose(sorted(rounds[0]), sorted(returns[0]), atol=0.1)):
+            if fixed_baseline_applies(rounds, returns):
                 diff = {e: m - 100 * float(np.mean(rounds[e])) / bot_mean
                         for e, m in means.items()}
                 fixed_seeds.append(seed)
@@ -329,6 +335,7 @@ def aggregate_ablation(out: Path, table: Path | None = None) -> list[dict[str, A
         if not used:
             continue
         gain_best, gain_last = np.subtract(best, pre), np.subtract(last, pre)
+        best_vs_fixed, last_vs_fixed = _mean_std(best_fixed), _mean_std(last_fixed)
         rows.append({
             "variant": v, "what": ABLATIONS.get(v, ("?",))[0],
             "seeds": " ".join(map(str, used)), "epochs": base.epochs,
@@ -340,10 +347,10 @@ def aggregate_ablation(out: Path, table: Path | None = None) -> list[dict[str, A
             "gain_last": round(float(gain_last.mean()), 2),
             "gain_last_std": round(float(gain_last.std()), 2),
             "seeds_vs_fixed": " ".join(map(str, fixed_seeds)),
-            "gain_best_vs_fixed": _mean_std(best_fixed)[0],
-            "gain_best_vs_fixed_std": _mean_std(best_fixed)[1],
-            "gain_last_vs_fixed": _mean_std(last_fixed)[0],
-            "gain_last_vs_fixed_std": _mean_std(last_fixed)[1],
+            "gain_best_vs_fixed": best_vs_fixed[0],
+            "gain_best_vs_fixed_std": best_vs_fixed[1],
+            "gain_last_vs_fixed": last_vs_fixed[0],
+            "gain_last_vs_fixed_std": last_vs_fixed[1],
         })
     write_csv(table or out / "racing_ablation.csv", ABLATION_COLUMNS, rows)
     return rows

@@ -86,6 +86,8 @@ def info_columns(per_env: list[dict[str, Any]]) -> dict[str, NDArray[Any] | list
 def concat_columns(parts: list[dict[str, NDArray[Any] | list[Any]]], sizes: list[int]
                    ) -> dict[str, NDArray[Any] | list[Any]]:
     """The columns of consecutive groups of cars (``sizes`` cars each) as one."""
+    if len(parts) == 1:
+        return parts[0]
     keys = dict.fromkeys(k for part in parts for k in part)
     columns: dict[str, NDArray[Any] | list[Any]] = {}
     for k in keys:
