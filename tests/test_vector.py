@@ -74,6 +74,25 @@ def test_bad_arguments_are_named():
         RegQRacingVectorEnv(2, render_mode="rgb_array")
 
 
+@pytest.mark.parametrize("workers", [1, 2])
+def test_bad_actions_are_named_and_out_of_range_ones_clipped(workers):
+    envs = RegQRacingVectorEnv(3, num_workers=workers, **KW)
+    ref = SyncVectorEnv([lambda: gym.make("RegQRacing-v0", **KW) for _ in range(3)])
+    envs.reset(seed=4)
+    ref.reset(seed=4)
+    with pytest.raises(ValueError, match=r"finite; cars \[1\]"):
+        envs.step(np.array([[0.0], [np.nan], [0.1]], np.float32))
+    with pytest.raises(ValueError, match="shape"):
+        envs.step(np.zeros((2, 1), np.float32))
+    with pytest.raises(ValueError, match="numeric"):
+        envs.step([["left"], [0.0], [0.0]])
+    # the rejected steps left every car where it was; beyond [-1, 1] is clipped as one env does
+    wide = np.array([[3.0], [-7.5], [0.25]], np.float32)
+    _assert_same_step(envs.step(wide), ref.step(wide))
+    envs.close()
+    ref.close()
+
+
 def test_sb3_trains_on_the_vector_env_directly():
     pytest.importorskip("stable_baselines3")
     from stable_baselines3 import PPO

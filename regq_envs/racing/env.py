@@ -256,7 +256,13 @@ class RegQRacing(gym.Env[NDArray[Any], NDArray[np.float32]]):
     def step(
         self, action: NDArray[np.float32]
     ) -> tuple[NDArray[Any], float, bool, bool, dict[str, Any]]:
-        a = self._check_action(action)
+        reward, info = self._advance(self._check_action(action))
+        return self._observation(), reward, False, False, info
+
+    def _advance(self, a: list[float]) -> tuple[float, dict[str, Any]]:
+        """One control step with a checked action (floats in [-1, 1]): physics, progress,
+        recoveries and the next reference action; returns the reward and the info (the
+        observation is left to :meth:`_observation` or :meth:`_observe_into`)."""
         steer = a[0]
         pedal = a[1] if self.control == "steer_pedals" else self._bot_pedal
         throttle = pedal if pedal > 0.0 else 0.0
@@ -301,8 +307,7 @@ class RegQRacing(gym.Env[NDArray[Any], NDArray[np.float32]]):
             self._recover()
             speed = 0.0
         self._update_reference()
-        reward = float(speed)
-        return self._observation(), reward, False, False, self._info(speed, recovered)
+        return float(speed), self._info(speed, recovered)
 
     def render(self) -> NDArray[np.uint8] | None:
         """A 480x480 RGB view (120 m wide, heading-up) with speed, lap and steering overlays."""
@@ -387,16 +392,25 @@ class RegQRacing(gym.Env[NDArray[Any], NDArray[np.float32]]):
             self._reference = np.array([steer, pedal], dtype=np.float32)
 
     def _observation(self) -> NDArray[Any]:
+        if self._view is not None:
+            return self._frame().copy()
+        return self._state_vector()
+
+    def _observe_into(self, out: NDArray[Any]) -> None:
+        """Write the observation into ``out`` (an array of the observation's shape)."""
+        out[...] = self._frame() if self._view is not None else self._state_vector()
+
+    def _frame(self) -> NDArray[np.uint8]:
+        """The pixel view with the speed bar, in the renderer's reused buffer."""
         body = self.car.body
         x, y = body.position
-        if self._view is not None:
-            obs = self._view.render(x, y, body.angle)
-            speed_px = min(obs.shape[0], int(self.car.speed_mps / 80.0 * obs.shape[0]))
-            obs[:, :2] = 0
-            if speed_px:
-                obs[obs.shape[0] - speed_px:, :2] = 255
-            return obs.copy()
-        return self._state_vector()
+        assert self._view is not None
+        obs = self._view.render(x, y, body.angle)
+        speed_px = min(obs.shape[0], int(self.car.speed_mps / 80.0 * obs.shape[0]))
+        obs[:, :2] = 0
+        if speed_px:
+            obs[obs.shape[0] - speed_px:, :2] = 255
+        return obs
 
     def _state_vector(self) -> NDArray[np.float32]:
         body, track, i = self.car.body, self.track, self._index

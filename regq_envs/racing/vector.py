@@ -15,7 +15,8 @@ truncations ``(N,)``, infos as a dict of arrays with ``_key`` masks, and next-st
 With ``num_workers = W > 1`` the cars are split into W contiguous groups: this process steps
 the first while W - 1 worker processes step the others, and observations come back through one
 shared-memory array, so a step costs one message per worker instead of one per car
-(``AsyncVectorEnv``). Between steps a worker polls for ``worker_spin_s`` before it sleeps.
+(``AsyncVectorEnv``). Between steps a worker polls for ``worker_spin_s`` before it sleeps, and
+this process polls as long for the workers' replies.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ import contextlib
 import itertools
 import multiprocessing as mp
 import time
+from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from multiprocessing.shared_memory import SharedMemory
 from typing import Any, ClassVar
@@ -59,56 +61,48 @@ def _typed(col: list[Any]) -> NDArray[Any] | None:
     """A column whose values share one scalar type (or one array shape and dtype) as the
     array Gymnasium would batch it into, else ``None``."""
     first = col[0]
-    if isinstance(first, dict) or len(set(map(type, col))) != 1:
+    kind = type(first)
+    if any(type(v) is not kind for v in col):
         return None
-    if isinstance(first, np.ndarray):
+    if kind is np.ndarray:
         if any(v.shape != first.shape or v.dtype != first.dtype for v in col):
             return None
         return np.stack(col)
-    if type(first) in (int, float, bool) or isinstance(first, np.number):
-        return np.array(col, dtype=type(first))
+    if kind in (int, float, bool) or isinstance(first, np.number):
+        return np.array(col, dtype=kind)
     return None
 
 
-def info_columns(per_env: list[dict[str, Any]]) -> dict[str, NDArray[Any] | list[Any]]:
-    """Per-car info dicts as one column per key, what a worker sends: the batched array where
-    every car has the key with values of one type, else the raw values (``_MISSING`` where a
-    car lacks the key), so that the dtype is then chosen from the first car of all workers."""
+def info_columns(per_env: list[dict[str, Any]]) -> dict[str, list[Any]]:
+    """Per-car info dicts as one list of values per key (first-seen key order), what a worker
+    sends: ``_MISSING`` where a car lacks the key. Plain lists pickle several times faster
+    than small arrays, and the dtypes are chosen once, over all workers' cars, by
+    :func:`stack_columns`."""
+    first = per_env[0].keys()
+    if all(info.keys() == first for info in per_env):
+        return {k: [info[k] for info in per_env] for k in first}
     keys = dict.fromkeys(k for info in per_env for k in info)
-    columns: dict[str, NDArray[Any] | list[Any]] = {}
-    for k in keys:
-        col = [info.get(k, _MISSING) for info in per_env]
-        typed = None if k == "final_obs" else _typed(col)
-        columns[k] = col if typed is None else typed
-    return columns
+    return {k: [info.get(k, _MISSING) for info in per_env] for k in keys}
 
 
-def concat_columns(parts: list[dict[str, NDArray[Any] | list[Any]]], sizes: list[int]
-                   ) -> dict[str, NDArray[Any] | list[Any]]:
+def concat_columns(parts: list[dict[str, list[Any]]], sizes: list[int]) -> dict[str, list[Any]]:
     """The columns of consecutive groups of cars (``sizes`` cars each) as one."""
     if len(parts) == 1:
         return parts[0]
     keys = dict.fromkeys(k for part in parts for k in part)
-    columns: dict[str, NDArray[Any] | list[Any]] = {}
-    for k in keys:
-        got = [part.get(k) for part in parts]
-        arrays = [c for c in got if isinstance(c, np.ndarray)]
-        if len(arrays) == len(got) and len({(c.dtype, c.shape[1:]) for c in arrays}) == 1:
-            columns[k] = np.concatenate(arrays)
-        else:
-            columns[k] = [v for c, m in zip(got, sizes, strict=True)
-                          for v in ([_MISSING] * m if c is None else list(c))]
-    return columns
+    return {k: [v for part, m in zip(parts, sizes, strict=True)
+                for v in part.get(k, [_MISSING] * m)] for k in keys}
 
 
-def stack_columns(columns: dict[str, NDArray[Any] | list[Any]]) -> dict[str, Any]:
+def stack_columns(columns: dict[str, list[Any]]) -> dict[str, Any]:
     """Info columns as one vector info dict: the keys, ``_key`` masks, dtypes and nesting of
     Gymnasium's ``VectorEnv._add_info`` applied car by car."""
     out: dict[str, Any] = {}
     for key, col in columns.items():
         n = len(col)
-        if isinstance(col, np.ndarray):
-            out[key], out[f"_{key}"] = col, np.ones(n, dtype=np.bool_)
+        typed = None if key == "final_obs" else _typed(col)
+        if typed is not None:
+            out[key], out[f"_{key}"] = typed, np.ones(n, dtype=np.bool_)
             continue
         present = [i for i, v in enumerate(col) if not isinstance(v, _Missing)]
         first = col[present[0]]
@@ -125,6 +119,47 @@ def stack_columns(columns: dict[str, NDArray[Any] | list[Any]]) -> dict[str, Any
     return out
 
 
+@dataclass(frozen=True)
+class _Slots:
+    """Views of one block of memory (shared with the workers when there are any) that a step
+    reads its actions from and writes its results into: ``obs`` (n, H, W, 3) uint8,
+    ``actions`` (n, A) float32, ``rewards`` (n,) float64, ``terms`` and ``truncs`` (n,) bool."""
+
+    obs: NDArray[np.uint8]
+    actions: NDArray[np.float32]
+    rewards: NDArray[np.float64]
+    terms: NDArray[np.bool_]
+    truncs: NDArray[np.bool_]
+
+    @staticmethod
+    def fields(n: int, obs_shape: tuple[int, ...], act_shape: tuple[int, ...]
+               ) -> list[tuple[str, tuple[int, ...], type]]:
+        return [("obs", (n, *obs_shape), np.uint8), ("actions", (n, *act_shape), np.float32),
+                ("rewards", (n,), np.float64), ("terms", (n,), np.bool_),
+                ("truncs", (n,), np.bool_)]
+
+    @classmethod
+    def nbytes(cls, n: int, obs_shape: tuple[int, ...], act_shape: tuple[int, ...]) -> int:
+        """The block's size in bytes (each field starts at a multiple of 64 bytes)."""
+        return sum(-(-int(np.prod(shape)) * np.dtype(dt).itemsize // 64) * 64
+                   for _, shape, dt in cls.fields(n, obs_shape, act_shape))
+
+    @classmethod
+    def on(cls, buf: Any, n: int, obs_shape: tuple[int, ...], act_shape: tuple[int, ...]
+           ) -> _Slots:
+        """The views of the block in ``buf`` (a buffer of :meth:`nbytes` bytes)."""
+        views, offset = {}, 0
+        for name, shape, dt in cls.fields(n, obs_shape, act_shape):
+            views[name] = np.ndarray(shape, dtype=dt, buffer=buf, offset=offset)
+            offset += -(-int(np.prod(shape)) * np.dtype(dt).itemsize // 64) * 64
+        return cls(**views)
+
+    def __getitem__(self, sl: slice) -> _Slots:
+        """The views of cars ``sl`` only."""
+        return _Slots(self.obs[sl], self.actions[sl], self.rewards[sl], self.terms[sl],
+                      self.truncs[sl])
+
+
 class _Cars:
     """N unwrapped cars with the TimeLimit and the autoreset of a Gymnasium vector env."""
 
@@ -139,32 +174,36 @@ class _Cars:
         self.autoreset = np.zeros(n, dtype=bool)
 
     def reset(self, seeds: list[int | None], options: dict[str, Any] | None,
-              out: NDArray[np.uint8]) -> dict[str, NDArray[Any] | list[Any]]:
-        """Reset every car into ``out``; their infos as :func:`info_columns`."""
+              slots: _Slots) -> dict[str, list[Any]]:
+        """Reset every car into ``slots.obs``; their infos as :func:`info_columns`."""
         infos = []
         for i, (env, seed) in enumerate(zip(self.envs, seeds, strict=True)):
-            out[i], info = env.reset(seed=seed, options=options)
+            slots.obs[i], info = env.reset(seed=seed, options=options)
             infos.append(info)
         self.elapsed[:] = 0
         self.autoreset[:] = False
         return info_columns(infos)
 
-    def step(self, actions: NDArray[np.float32], out: NDArray[np.uint8]
-             ) -> tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_],
-                        dict[str, NDArray[Any] | list[Any]]]:
-        """Step every car into ``out``; rewards, terminations, truncations (N,) and the cars'
-        infos as :func:`info_columns` (same-step mode: an ended episode's ``final_obs`` and
-        ``final_info`` beside the reset's info)."""
-        n = len(self.envs)
-        rewards = np.zeros(n)
-        terms, truncs = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
+    def step(self, slots: _Slots) -> dict[str, list[Any]]:
+        """Step every car with ``slots.actions``, writing ``slots``' observations, rewards,
+        terminations and truncations; returns the cars' infos as :func:`info_columns`
+        (same-step mode: an ended episode's ``final_obs`` and ``final_info`` beside the reset's
+        info)."""
+        out = slots.obs
+        rewards, terms, truncs = slots.rewards, slots.terms, slots.truncs
+        rewards[:] = 0.0
+        terms[:] = False
+        truncs[:] = False
+        # what RegQRacing.step's own check makes of finite actions of the right shape
+        actions = np.clip(slots.actions, -1.0, 1.0).astype(np.float64).tolist()
         infos = []
         for i, env in enumerate(self.envs):
             if self.autoreset[i]:
                 out[i], info = env.reset()
                 self.elapsed[i] = 0
             else:
-                out[i], rewards[i], terms[i], truncs[i], info = env.step(actions[i])
+                rewards[i], info = env._advance(actions[i])
+                env._observe_into(out[i])
                 self.elapsed[i] += 1
                 if self.max_steps is not None and self.elapsed[i] >= self.max_steps:
                     truncs[i] = True
@@ -175,44 +214,44 @@ class _Cars:
                     info = {**info, **final}
             infos.append(info)
         self.autoreset = (terms | truncs) & (not self.same_step)
-        return rewards, terms, truncs, info_columns(infos)
+        return info_columns(infos)
 
     def close(self) -> None:
         for env in self.envs:
             env.close()
 
 
-def _next_command(conn: Connection, spin_s: float) -> tuple[Any, ...]:
-    """The next message on ``conn``: polled for up to ``spin_s`` seconds (a core left idle
-    between steps comes back with cold caches), then waited for."""
+def _next_command(conn: Connection, spin_s: float) -> Any:
+    """The next message on ``conn``: polled for up to ``spin_s`` seconds (a process that
+    sleeps between steps runs its next one markedly slower on these VMs), then waited for."""
     deadline = time.perf_counter() + spin_s
     while time.perf_counter() < deadline and not conn.poll():
         pass
     return conn.recv()
 
 
-def _worker(conn: Connection, shm_name: str, shape: tuple[int, ...], lo: int, hi: int,
-            max_steps: int | None, kwargs: dict[str, Any], same_step: bool,
+def _worker(conn: Connection, shm_name: str, layout: tuple[int, tuple[int, ...], tuple[int, ...]],
+            lo: int, hi: int, max_steps: int | None, kwargs: dict[str, Any], same_step: bool,
             spin_s: float) -> None:
     # (no cv2.setNumThreads here: in a forked child it waits for the parent's pool threads,
     # which the fork did not copy, forever)
     shm = SharedMemory(name=shm_name)
-    obs = np.ndarray(shape, dtype=np.uint8, buffer=shm.buf)[lo:hi]
+    slots = _Slots.on(shm.buf, *layout)[lo:hi]
     cars = _Cars(hi - lo, max_steps, kwargs, same_step)
     try:
         while True:
             cmd, *args = _next_command(conn, spin_s)
-            if cmd == "reset":
-                conn.send(cars.reset(args[0], args[1], obs))
-            elif cmd == "step":
-                conn.send(cars.step(args[0], obs))
+            if cmd == "step":
+                conn.send(cars.step(slots))
+            elif cmd == "reset":
+                conn.send(cars.reset(args[0], args[1], slots))
             else:
                 break
     except (EOFError, KeyboardInterrupt):
         pass
     finally:
         cars.close()
-        del obs
+        del slots
         shm.close()
 
 
@@ -227,8 +266,9 @@ class RegQRacingVectorEnv(VectorEnv):
         autoreset_mode: ``NEXT_STEP`` (Gymnasium 1.x's default) or ``SAME_STEP`` (an ended
             episode's last observation and info in ``infos["final_obs"]``,
             ``infos["final_info"]``, the reset observation returned at once).
-        worker_spin_s: how long a subprocess polls for the next step before it sleeps,
-            seconds (0: it sleeps at once and leaves its core to others between steps).
+        worker_spin_s: how long a subprocess polls for the next step before it sleeps, and
+            this process for a subprocess's reply, seconds (0: both sleep at once and leave
+            their core to others while they wait).
         context: the workers' ``multiprocessing`` start method (``None``: the platform's
             default; as ``AsyncVectorEnv``'s ``context``).
         **kwargs: ``RegQRacing``'s arguments, the same for every car.
@@ -267,19 +307,25 @@ class RegQRacingVectorEnv(VectorEnv):
         self.action_space = batch_space(first.action_space, num_envs)
         self._shape = (num_envs, *self.single_observation_space.shape)
         self._closed = False
+        self._spin_s = float(worker_spin_s)
         self._conns: list[Connection] = []
         self._procs: list[mp.process.BaseProcess] = []
+        layout = (num_envs, self.single_observation_space.shape,
+                  self.single_action_space.shape)
+        size = _Slots.nbytes(*layout)
         if num_workers == 1:
             self._shm: SharedMemory | None = None
-            self._obs = np.zeros(self._shape, dtype=np.uint8)
+            self._slots = _Slots.on(bytearray(size), *layout)
+            self._own = self._slots[slice(*self._slices[0])]
             return
-        self._shm = SharedMemory(create=True, size=int(np.prod(self._shape)))
-        self._obs = np.ndarray(self._shape, dtype=np.uint8, buffer=self._shm.buf)
+        self._shm = SharedMemory(create=True, size=size)
+        self._slots = _Slots.on(self._shm.buf, *layout)
+        self._own = self._slots[slice(*self._slices[0])]
         ctx = mp.get_context(context)
         for lo, hi in self._slices[1:]:
             parent, child = ctx.Pipe()
             proc = ctx.Process(target=_worker, daemon=True, args=(
-                child, self._shm.name, self._shape, lo, hi, max_episode_steps, kwargs,
+                child, self._shm.name, layout, lo, hi, max_episode_steps, kwargs,
                 same_step, float(worker_spin_s)))
             proc.start()
             child.close()
@@ -307,25 +353,35 @@ class RegQRacingVectorEnv(VectorEnv):
         for conn, (lo, hi) in zip(self._conns, self._slices[1:], strict=True):
             conn.send(("reset", seeds[lo:hi], options))
         lo, hi = self._slices[0]
-        parts = [self._cars.reset(seeds[lo:hi], options, self._obs[lo:hi])]
-        parts += [conn.recv() for conn in self._conns]
-        return self._obs.copy(), stack_columns(concat_columns(parts, self._sizes))
+        parts = [self._cars.reset(seeds[lo:hi], options, self._own)]
+        parts += [_next_command(conn, self._spin_s) for conn in self._conns]
+        return self._slots.obs.copy(), stack_columns(concat_columns(parts, self._sizes))
 
     def step(self, actions: NDArray[np.float32]) -> tuple[
             NDArray[np.uint8], NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_],
             dict[str, Any]]:
         """One step of every car (next-step autoreset for the cars whose episode ended)."""
-        actions = np.asarray(actions, dtype=np.float32).reshape(self.action_space.shape)
-        for conn, (lo, hi) in zip(self._conns, self._slices[1:], strict=True):
-            conn.send(("step", actions[lo:hi]))
-        lo, hi = self._slices[0]
-        parts = [self._cars.step(actions[lo:hi], self._obs[lo:hi])]
-        parts += [conn.recv() for conn in self._conns]
-        rewards = np.concatenate([p[0] for p in parts])
-        terms = np.concatenate([p[1] for p in parts])
-        truncs = np.concatenate([p[2] for p in parts])
-        infos = stack_columns(concat_columns([p[3] for p in parts], self._sizes))
-        return self._obs.copy(), rewards, terms, truncs, infos
+        slots = self._slots
+        try:
+            checked = np.asarray(actions, dtype=np.float32)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"actions must be numeric with shape {self.action_space.shape}, "
+                             f"got {actions!r}") from exc
+        if checked.size != slots.actions.size:
+            raise ValueError(f"actions must have shape {self.action_space.shape}, "
+                             f"got shape {checked.shape}")
+        checked = checked.reshape(self.action_space.shape)
+        if not np.isfinite(checked).all():
+            bad = sorted({int(i) for i in np.argwhere(~np.isfinite(checked))[:, 0]})
+            raise ValueError(f"actions must be finite; cars {bad} got {checked[bad].tolist()}")
+        slots.actions[:] = checked
+        for conn in self._conns:
+            conn.send(("step",))
+        parts = [self._cars.step(self._own)]
+        parts += [_next_command(conn, self._spin_s) for conn in self._conns]
+        infos = stack_columns(concat_columns(parts, self._sizes))
+        return (slots.obs.copy(), slots.rewards.copy(), slots.terms.copy(), slots.truncs.copy(),
+                infos)
 
     def close_extras(self, **kwargs: Any) -> None:
         """Stop the workers and free the shared memory."""
@@ -339,6 +395,6 @@ class RegQRacingVectorEnv(VectorEnv):
         for proc in self._procs:
             proc.join(timeout=5)
         if self._shm is not None:
-            del self._obs
+            del self._slots, self._own
             self._shm.close()
             self._shm.unlink()
