@@ -16,7 +16,7 @@ Presets:
   starts from scratch (no ImageNet weights can be fetched): 6000 bot frames instead of 3000,
   recorded while Ornstein-Uhlenbeck steering noise (std 1.8 deg, 1 s correlation) pushes the car
   off the racing line, so the dataset holds the off-line states a learning actor visits.
-* ``cpu``: the default: ``cpu_paper`` with the RL stage that adds to the pretrained actor: L2
+* ``cpu``: the default: ``cpu_paper`` with an RL stage that holds the pretrained actor: L2
   rho (Sec. III-D), alpha 100, no boundary samples, half of each actor batch from the supervised
   dataset, actor lr 1e-5 (see ``_CPU`` for why each; ``--preset cpu_paper`` is the faithful
   one). Sized for the 2-core machine; the stage wall-clocks of a run are in its
@@ -357,7 +357,7 @@ _PAPER = RacingConfig(
 # Q(x, pi) and the weight Q(x, ref) scale alike.
 _CPU_PAPER = RacingConfig(preset="cpu_paper", reward_scale=0.1)
 
-# The default: cpu_paper's scale with the RL stage that adds to the pretrained actor. Four
+# The default: cpu_paper's scale with an RL stage that holds the pretrained actor. Five
 # labelled deviations from the paper's RL stage (each one flag away; results/README.md has the
 # ablation): rho is the squared L2 distance of Sec. III-D instead of eq. (8), whose
 # 1 / (||ref||^2 + 1e-4) weighs near-straight states hundreds of times more than bends and
