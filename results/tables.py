@@ -2,7 +2,8 @@
 
     python results/tables.py            # prints the markdown tables, rewrites the PNGs
 
-Inputs (all in results/): ``mujoco_fig6.csv`` (Fig. 6), every ``racing_*_seed*/`` run folder
+Inputs (all in results/): ``mujoco_fig6.csv`` (Fig. 6; ``mujoco_fig6_100k.csv``, the earlier
+100k-step run, is tabled beside it), every ``racing_*_seed*/`` run folder
 (``metrics.csv`` + ``config.json``, copied from ``runs/``) and the diagnostic runs in
 ``racing_probes/`` (the same files; each folder's ``config.json`` is its whole command), the
 ablation's and the peers' trial folders (``racing_ablation/``, ``racing_peers/``: the layout
@@ -37,8 +38,9 @@ HERE = Path(__file__).resolve().parent
 VARIANTS = {"0": "alpha = 0 (DDPG)", "0.1": "alpha = 0.1", "decay": "alpha decay"}
 
 
-def mujoco_table(path: Path, last_k: int = 3) -> str:
-    """Per task and variant: mean +- std over seeds of the mean of the last ``last_k`` evals."""
+def mujoco_table(path: Path, last_k: int = 3, plot: bool = True) -> str:
+    """Per task and variant: mean +- std over seeds of the mean of the last ``last_k`` evals
+    (and, with ``plot``, the Fig. 6 PNGs rewritten from ``path``)."""
     rows = list(csv.DictReader(path.open()))
     by: dict[tuple[str, str, int], list[tuple[int, float]]] = defaultdict(list)
     for r in rows:
@@ -60,7 +62,8 @@ def mujoco_table(path: Path, last_k: int = 3) -> str:
         ref = reference_mean_return(env)
         lines.append(f"| {env} | {ref:.0f} | " + " | ".join(cells) + " |")
     steps = max(int(r["steps"]) for r in rows)
-    plot_fig6(path, str(HERE / "mujoco_fig6"))
+    if plot:
+        plot_fig6(path, str(HERE / "mujoco_fig6"))
     return (f"Mean over the last {last_k} evaluations (up to {steps} env steps), mean +- std "
             f"over seeds (number of seeds):\n\n" + "\n".join(lines))
 
@@ -272,6 +275,10 @@ def main() -> None:
     fig6 = HERE / "mujoco_fig6.csv"
     print("## MuJoCo (Fig. 6)\n")
     print(mujoco_table(fig6) if fig6.exists() else f"({fig6} missing)")
+    earlier = HERE / "mujoco_fig6_100k.csv"
+    if earlier.exists():
+        print("\n## MuJoCo (Fig. 6), the earlier 100k-step run (mujoco_fig6_100k.csv)\n")
+        print(mujoco_table(earlier, plot=False))
     for run in sorted(HERE.glob("racing_*_seed*")):
         print(f"\n## Racing, {run.name}\n")
         print(racing_table(run))
