@@ -62,12 +62,16 @@ def _typed(col: list[Any]) -> NDArray[Any] | None:
     array Gymnasium would batch it into, else ``None``."""
     first = col[0]
     kind = type(first)
-    if any(type(v) is not kind for v in col):
-        return None
-    if kind is np.ndarray:
-        if any(v.shape != first.shape or v.dtype != first.dtype for v in col):
+    for v in col:
+        if type(v) is not kind:
             return None
-        return np.stack(col)
+    if kind is np.ndarray:
+        shape, dtype = first.shape, first.dtype
+        for v in col:
+            if v.shape != shape or v.dtype != dtype:
+                return None
+        # one copy into an (n, *shape) array, as np.stack makes, without its per-item views
+        return np.concatenate(col).reshape(len(col), *shape) if shape else np.stack(col)
     if kind in (int, float, bool) or isinstance(first, np.number):
         return np.array(col, dtype=kind)
     return None
@@ -90,19 +94,26 @@ def concat_columns(parts: list[dict[str, list[Any]]], sizes: list[int]) -> dict[
     if len(parts) == 1:
         return parts[0]
     keys = dict.fromkeys(k for part in parts for k in part)
-    return {k: [v for part, m in zip(parts, sizes, strict=True)
-                for v in part.get(k, [_MISSING] * m)] for k in keys}
+    out: dict[str, list[Any]] = {}
+    for k in keys:
+        cols = [part.get(k) for part in parts]
+        out[k] = list(itertools.chain.from_iterable(
+            [_MISSING] * m if c is None else c for c, m in zip(cols, sizes, strict=True)))
+    return out
 
 
 def stack_columns(columns: dict[str, list[Any]]) -> dict[str, Any]:
     """Info columns as one vector info dict: the keys, ``_key`` masks, dtypes and nesting of
     Gymnasium's ``VectorEnv._add_info`` applied car by car."""
     out: dict[str, Any] = {}
+    all_present: NDArray[np.bool_] | None = None
     for key, col in columns.items():
         n = len(col)
         typed = None if key == "final_obs" else _typed(col)
         if typed is not None:
-            out[key], out[f"_{key}"] = typed, np.ones(n, dtype=np.bool_)
+            if all_present is None:
+                all_present = np.ones(n, dtype=np.bool_)
+            out[key], out[f"_{key}"] = typed, all_present.copy()
             continue
         present = [i for i, v in enumerate(col) if not isinstance(v, _Missing)]
         first = col[present[0]]
