@@ -1,6 +1,6 @@
 """Aggregate agent steps/s of the native racing vector env vs Gymnasium's Sync/AsyncVectorEnv.
 
-    python benchmarks/bench_vector.py [--sizes 8 32] [--steps 8000] [--repeats 2]
+    python benchmarks/bench_vector.py [--sizes 8 32] [--steps 8000] [--repeats 3]
 
 Every contender runs ``RegQRacing-v0`` with its default kwargs and random steering: the native
 vector env in one process (``num_workers=1``) and over two processes (``num_workers=2``, with
@@ -84,7 +84,7 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--sizes", type=int, nargs="+", default=[8, 32])
     p.add_argument("--steps", type=int, default=8000, help="timed agent steps per trial")
-    p.add_argument("--repeats", type=int, default=2)
+    p.add_argument("--repeats", type=int, default=3)
     a = p.parse_args()
     rec = Recorder("vector_env")
     for n in a.sizes:
