@@ -8,6 +8,7 @@ from gymnasium.vector import AutoresetMode, SyncVectorEnv
 import regq_envs  # noqa: F401
 from regq_envs.racing.vector import (
     RegQRacingVectorEnv,
+    _Slots,
     concat_columns,
     info_columns,
     stack_columns,
@@ -197,3 +198,21 @@ def test_spawned_workers_give_the_same_steps():
         _assert_same_step(fork.step(a), spawn.step(a))
     fork.close()
     spawn.close()
+
+
+def test_the_shared_block_holds_every_field_apart_and_slices_by_car():
+    n, obs_shape, act_shape = 3, (5, 7, 3), (2,)
+    buf = bytearray(_Slots.nbytes(n, obs_shape, act_shape))
+    slots = _Slots.on(buf, n, obs_shape, act_shape)
+    fields = [slots.obs, slots.actions, slots.rewards, slots.terms, slots.truncs]
+    for i, a in enumerate(fields):  # fill one field at a time: no write may reach another
+        a[...] = 1
+        assert all(np.all(b == 0) for j, b in enumerate(fields) if j != i), i
+        a[...] = 0
+    assert [a.shape for a in fields] == [(3, 5, 7, 3), (3, 2), (3,), (3,), (3,)]
+    assert [a.dtype for a in fields] == [np.uint8, np.float32, np.float64, np.bool_, np.bool_]
+    car1 = slots[slice(1, 2)]
+    car1.rewards[0] = -4.0
+    car1.obs[0] = 9
+    assert slots.rewards.tolist() == [0.0, -4.0, 0.0]
+    assert np.all(slots.obs[1] == 9) and np.all(slots.obs[0] == 0) and np.all(slots.obs[2] == 0)
