@@ -149,11 +149,15 @@ class _Slots:
                 ("rewards", (n,), np.float64), ("terms", (n,), np.bool_),
                 ("truncs", (n,), np.bool_)]
 
+    @staticmethod
+    def _padded(shape: tuple[int, ...], dt: type) -> int:
+        """A field's bytes rounded up to a multiple of 64 (so every field starts aligned)."""
+        return -(-int(np.prod(shape)) * np.dtype(dt).itemsize // 64) * 64
+
     @classmethod
     def nbytes(cls, n: int, obs_shape: tuple[int, ...], act_shape: tuple[int, ...]) -> int:
-        """The block's size in bytes (each field starts at a multiple of 64 bytes)."""
-        return sum(-(-int(np.prod(shape)) * np.dtype(dt).itemsize // 64) * 64
-                   for _, shape, dt in cls.fields(n, obs_shape, act_shape))
+        """The block's size in bytes."""
+        return sum(cls._padded(shape, dt) for _, shape, dt in cls.fields(n, obs_shape, act_shape))
 
     @classmethod
     def on(cls, buf: Any, n: int, obs_shape: tuple[int, ...], act_shape: tuple[int, ...]
@@ -162,7 +166,7 @@ class _Slots:
         views, offset = {}, 0
         for name, shape, dt in cls.fields(n, obs_shape, act_shape):
             views[name] = np.ndarray(shape, dtype=dt, buffer=buf, offset=offset)
-            offset += -(-int(np.prod(shape)) * np.dtype(dt).itemsize // 64) * 64
+            offset += cls._padded(shape, dt)
         return cls(**views)
 
     def __getitem__(self, sl: slice) -> _Slots:
@@ -316,7 +320,6 @@ class RegQRacingVectorEnv(VectorEnv):
         self.single_action_space = first.action_space
         self.observation_space = batch_space(first.observation_space, num_envs)
         self.action_space = batch_space(first.action_space, num_envs)
-        self._shape = (num_envs, *self.single_observation_space.shape)
         self._closed = False
         self._spin_s = float(worker_spin_s)
         self._conns: list[Connection] = []
@@ -324,20 +327,18 @@ class RegQRacingVectorEnv(VectorEnv):
         layout = (num_envs, self.single_observation_space.shape,
                   self.single_action_space.shape)
         size = _Slots.nbytes(*layout)
-        if num_workers == 1:
-            self._shm: SharedMemory | None = None
-            self._slots = _Slots.on(bytearray(size), *layout)
-            self._own = self._slots[slice(*self._slices[0])]
-            return
-        self._shm = SharedMemory(create=True, size=size)
-        self._slots = _Slots.on(self._shm.buf, *layout)
+        self._shm = SharedMemory(create=True, size=size) if num_workers > 1 else None
+        self._slots = _Slots.on(bytearray(size) if self._shm is None else self._shm.buf,
+                                *layout)
         self._own = self._slots[slice(*self._slices[0])]
+        if self._shm is None:
+            return
         ctx = mp.get_context(context)
         for lo, hi in self._slices[1:]:
             parent, child = ctx.Pipe()
             proc = ctx.Process(target=_worker, daemon=True, args=(
                 child, self._shm.name, layout, lo, hi, max_episode_steps, kwargs,
-                same_step, float(worker_spin_s)))
+                same_step, self._spin_s))
             proc.start()
             child.close()
             self._conns.append(parent)
