@@ -94,6 +94,30 @@ def test_bad_actions_are_named_and_out_of_range_ones_clipped(workers):
     ref.close()
 
 
+def test_a_workers_error_is_raised_here_with_its_car_and_leaves_no_reply_behind():
+    from gymnasium.error import Error
+
+    envs = RegQRacingVectorEnv(4, num_workers=2, **KW)
+    with pytest.raises(Error, match="-5") as err:  # car 2 lives in the worker
+        envs.reset(seed=[0, 1, -5, 3])
+    assert "worker 1 (cars 2-3)" in err.value.__notes__[0]
+    assert "Traceback" in err.value.__notes__[0]
+    with pytest.raises(Error, match="-1"):  # this process's own group fails first
+        envs.reset(seed=[-1, 1, 2, 3])
+    # every reply of the failed calls was read: the next reset and step are the single envs'
+    ref = SyncVectorEnv([lambda: gym.make("RegQRacing-v0", **KW) for _ in range(4)])
+    _assert_same_step((*envs.reset(seed=7)[:1], 0, 0, 0, {}), (*ref.reset(seed=7)[:1], 0, 0, 0, {}))
+    actions = np.full((4, 1), 0.2, np.float32)
+    _assert_same_step(envs.step(actions), ref.step(actions))
+    envs._procs[0].kill()
+    envs._procs[0].join()
+    with pytest.raises(RuntimeError, match="exited") as err:
+        envs.step(actions)
+    assert "worker 1 (cars 2-3)" in err.value.__notes__[0]
+    envs.close()
+    ref.close()
+
+
 def test_sb3_trains_on_the_vector_env_directly():
     pytest.importorskip("stable_baselines3")
     from stable_baselines3 import PPO

@@ -16,7 +16,9 @@ With ``num_workers = W > 1`` the cars are split into W contiguous groups: this p
 the first while W - 1 worker processes step the others, and observations come back through one
 shared-memory array, so a step costs one message per worker instead of one per car
 (``AsyncVectorEnv``). Between steps a worker polls for ``worker_spin_s`` before it sleeps, and
-this process polls as long for the workers' replies.
+this process polls as long for the workers' replies. An exception in a worker is raised
+here, as itself, with a note naming the worker and its cars and holding its traceback (the
+worker stays up); a worker that died raises ``RuntimeError``.
 """
 
 from __future__ import annotations
@@ -24,7 +26,10 @@ from __future__ import annotations
 import contextlib
 import itertools
 import multiprocessing as mp
+import pickle
 import time
+import traceback
+from collections.abc import Callable
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from multiprocessing.shared_memory import SharedMemory
@@ -248,6 +253,8 @@ def _next_command(conn: Connection, spin_s: float) -> Any:
 def _worker(conn: Connection, shm_name: str, layout: tuple[int, tuple[int, ...], tuple[int, ...]],
             lo: int, hi: int, max_steps: int | None, kwargs: dict[str, Any], same_step: bool,
             spin_s: float) -> None:
+    """Step cars ``[lo, hi)`` on command; every command gets one reply, ``("ok", columns)`` or
+    ``("error", exception, traceback text)`` (the worker stays up after an error)."""
     # (no cv2.setNumThreads here: in a forked child it waits for the parent's pool threads,
     # which the fork did not copy, forever)
     shm = SharedMemory(name=shm_name)
@@ -256,12 +263,17 @@ def _worker(conn: Connection, shm_name: str, layout: tuple[int, tuple[int, ...],
     try:
         while True:
             cmd, *args = _next_command(conn, spin_s)
-            if cmd == "step":
-                conn.send(cars.step(slots))
-            elif cmd == "reset":
-                conn.send(cars.reset(args[0], args[1], slots))
-            else:
+            if cmd not in ("step", "reset"):
                 break
+            try:
+                reply = ("ok", cars.step(slots) if cmd == "step"
+                         else cars.reset(args[0], args[1], slots))
+            except Exception as exc:  # handed to the caller, which re-raises it
+                reply = ("error", exc, traceback.format_exc())
+            try:
+                conn.send(reply)
+            except (pickle.PicklingError, TypeError, AttributeError):  # an unpicklable exception
+                conn.send(("error", RuntimeError(repr(reply[1])), reply[2]))
     except (EOFError, KeyboardInterrupt):
         pass
     finally:
@@ -362,11 +374,9 @@ class RegQRacingVectorEnv(VectorEnv):
             seeds = list(seed)
         if len(seeds) != self.num_envs:
             raise ValueError(f"need {self.num_envs} seeds, got {len(seeds)}")
-        for conn, (lo, hi) in zip(self._conns, self._slices[1:], strict=True):
-            conn.send(("reset", seeds[lo:hi], options))
+        self._send([("reset", seeds[lo:hi], options) for lo, hi in self._slices[1:]])
         lo, hi = self._slices[0]
-        parts = [self._cars.reset(seeds[lo:hi], options, self._own)]
-        parts += [_next_command(conn, self._spin_s) for conn in self._conns]
+        parts = self._gather("reset", lambda: self._cars.reset(seeds[lo:hi], options, self._own))
         return self._slots.obs.copy(), stack_columns(concat_columns(parts, self._sizes))
 
     def step(self, actions: NDArray[np.float32]) -> tuple[
@@ -387,13 +397,48 @@ class RegQRacingVectorEnv(VectorEnv):
             bad = sorted({int(i) for i in np.argwhere(~np.isfinite(checked))[:, 0]})
             raise ValueError(f"actions must be finite; cars {bad} got {checked[bad].tolist()}")
         slots.actions[:] = checked
-        for conn in self._conns:
-            conn.send(("step",))
-        parts = [self._cars.step(self._own)]
-        parts += [_next_command(conn, self._spin_s) for conn in self._conns]
+        self._send([("step",)] * len(self._conns))
+        parts = self._gather("step", lambda: self._cars.step(self._own))
         infos = stack_columns(concat_columns(parts, self._sizes))
         return (slots.obs.copy(), slots.rewards.copy(), slots.terms.copy(), slots.truncs.copy(),
                 infos)
+
+    def _send(self, messages: list[tuple[Any, ...]]) -> None:
+        """One message to each worker (a dead worker's is dropped: :meth:`_gather` names it)."""
+        for conn, msg in zip(self._conns, messages, strict=True):
+            with contextlib.suppress(BrokenPipeError, OSError):
+                conn.send(msg)
+
+    def _gather(self, what: str, own: Callable[[], dict[str, list[Any]]]
+                ) -> list[dict[str, list[Any]]]:
+        """Run this process's group with ``own``, then read every worker's reply, all of them
+        even after a failure (so that none is left over for the next call); the groups' info
+        columns in car order, or the first failure raised (a worker's with a note naming it
+        and holding its traceback)."""
+        error: BaseException | None = None
+        parts = []
+        try:
+            parts.append(own())
+        except Exception as exc:  # re-raised below, after the replies are read
+            error = exc
+        for k, conn in enumerate(self._conns, start=1):
+            lo, hi = self._slices[k]
+            try:
+                reply = _next_command(conn, self._spin_s)
+            except (EOFError, OSError):
+                proc = self._procs[k - 1]
+                proc.join(timeout=1)
+                reply = ("error", RuntimeError(f"the worker process exited (exit code "
+                                               f"{proc.exitcode})"), "")
+            if reply[0] == "ok":
+                parts.append(reply[1])
+            elif error is None:
+                error = reply[1]
+                error.add_note(f"raised by {what} in worker {k} (cars {lo}-{hi - 1})"
+                               + (f"; its traceback:\n{reply[2]}" if reply[2] else ""))
+        if error is not None:
+            raise error
+        return parts
 
     def close_extras(self, **kwargs: Any) -> None:
         """Stop the workers and free the shared memory."""
