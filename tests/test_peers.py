@@ -127,9 +127,21 @@ def _peers_table(tmp_path, methods, tracks):
 
 
 def test_peers_runner_writes_one_row_per_method_seed_epoch_and_track(tmp_path):
+    import json
+
     from tests.conftest import TINY
 
     out, table = _peers_table(tmp_path, ["dagger"], ["technical"])
+    # the seed's pretrained actor: epoch 0's row, and the held-out track on the same episodes
+    # as the final actor's (so the bot's returns there are the same)
+    pre = [r for r in table if r["method"] == "pretrained"]
+    assert [(r["track"], int(r["epoch"])) for r in pre] == [(TINY.track, 0), ("technical", 0)]
+    done = {m: json.loads((out / "seed0" / m / "tracks.json").read_text())["technical"]
+            for m in ("pretrained", "peer_dagger")}
+    assert done["pretrained"]["episode_epoch"] == done["peer_dagger"]["episode_epoch"] == 2
+    assert ([b["total_reward"] for b in done["pretrained"]["bot"]]
+            == [b["total_reward"] for b in done["peer_dagger"]["bot"]])
+    table = [r for r in table if r["method"] == "dagger"]
     default = [r for r in table if r["track"] == TINY.track]
     assert [int(r["epoch"]) for r in default] == list(range(TINY.epochs + 1))
     per_round = TINY.n_testing_episodes * TINY.l_testing_episodes

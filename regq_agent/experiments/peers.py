@@ -41,6 +41,8 @@ from regq_envs.atomic import write_csv, write_json
 COLUMNS = ("method", "seed", "epoch", "samples", "track", "mean_return", "pct_bot_mean",
            "recoveries")
 HELD_OUT = ("technical", "flowing")
+#: The table's row for each seed's shared pretrained actor (epoch 0, and the held-out tracks).
+PRETRAINED = "pretrained"
 TRACKS_FILE = "tracks.json"
 
 
@@ -54,8 +56,14 @@ def run_peer(cfg: RacingConfig, out: Path) -> str:
     return sw.run_trial(cfg, out, trial_name(cfg))
 
 
-def run_tracks(run: str, tracks: Sequence[str], threads: int) -> str:
-    """Drive the final actor of ``run`` on ``tracks`` (cached in ``tracks.json``)."""
+def run_tracks(run: str, tracks: Sequence[str], threads: int,
+               episode_epoch: int | None = None) -> str:
+    """Drive the final actor of ``run`` on ``tracks`` (cached in ``tracks.json``).
+
+    The episodes are the test episodes of ``episode_epoch`` (default: the run's last tested
+    epoch, whose actor it is), so that an actor of another epoch, such as a seed's pretrained
+    one, drives the same episodes as the trials' final actors.
+    """
     import torch
 
     from regq_agent.racing.data import make_env, run_bot_episodes, run_test_episodes
@@ -70,14 +78,16 @@ def run_tracks(run: str, tracks: Sequence[str], threads: int) -> str:
     cfg = RacingConfig.from_dict(json.loads((Path(run) / "config.json").read_text()))
     state = Run(cfg, Path(run))
     state.restore(Path(run) / CHECKPOINT, same_run=True)
-    epoch = state.state.epoch - 1  # the last tested epoch: its actor is the final one
+    epoch = max(state.state.epoch - 1, 0)  # the last tested epoch: its actor is the final one
+    seeds_of = epoch if episode_epoch is None else episode_epoch
     for track in todo:
         tcfg = cfg.replace(track=track)
         envs = [make_env(tcfg) for _ in range(cfg.n_testing_episodes)]
-        round_ = run_test_episodes(tcfg, envs, state.net, state.acting, None, epoch,
+        round_ = run_test_episodes(tcfg, envs, state.net, state.acting, None, seeds_of,
                                    state.chooser())
-        bot = run_bot_episodes(tcfg, epoch, cfg.n_testing_episodes)  # the same seeds
-        done[track] = {"epoch": epoch, "actor": [asdict(r) for r in round_.results],
+        bot = run_bot_episodes(tcfg, seeds_of, cfg.n_testing_episodes)  # the same seeds
+        done[track] = {"epoch": epoch, "episode_epoch": seeds_of,
+                       "actor": [asdict(r) for r in round_.results],
                        "bot": [asdict(r) for r in bot]}
         write_json(path, done)
     return run
@@ -97,8 +107,11 @@ def peers(base: RacingConfig, methods: Sequence[str], seeds: Sequence[int], out:
     jobs = [(base.replace(seed=s, method=m), out) for s in seeds for m in methods]
     runs = sw._map(run_peer, jobs, workers, ray_address)
     if tracks:
-        run_trials(run_tracks, [(r, tuple(tracks), base.torch_threads) for r in runs], workers,
-                   ray_address, threads_per_trial=base.torch_threads)
+        # each seed's pretrained actor too, on the final actors' episodes: the start line
+        pre = [(str(sw.pretrained_dir(out, s)), tuple(tracks), base.torch_threads, base.epochs)
+               for s in seeds]
+        run_trials(run_tracks, [(r, tuple(tracks), base.torch_threads) for r in runs] + pre,
+                   workers, ray_address, threads_per_trial=base.torch_threads)
     return aggregate_peers(out, table)
 
 
@@ -114,6 +127,13 @@ def _rows_of(run: Path, method: str, seed: int, cfg: RacingConfig) -> list[dict[
                      "track": cfg.track, "mean_return": round(mean, 1),
                      "pct_bot_mean": round(100 * mean / bot_mean, 2),
                      "recoveries": round(float(np.mean([r.recoveries for r in eps])), 2)})
+    return rows + _track_rows(run, method, seed, per_round)
+
+
+def _track_rows(run: Path, method: str, seed: int, per_round: int) -> list[dict[str, Any]]:
+    """The rows of ``run``'s ``tracks.json``: its actor on each held-out track, as % of the
+    bot's mean on the same episodes."""
+    rows = []
     path = run / TRACKS_FILE
     for track, res in (json.loads(path.read_text()) if path.exists() else {}).items():
         mean = float(np.mean([r["total_reward"] for r in res["actor"]]))
@@ -138,6 +158,14 @@ def aggregate_peers(out: Path, table: Path | None = None) -> list[dict[str, Any]
             run = sw.trial_dir(out, trial_name(cfg), seed)
             if (run / "metrics.csv").exists():
                 rows += _rows_of(run, method, seed, cfg)
+        # the shared pretrained actor: epoch 0's row (the same in every trial of the seed) and
+        # the held-out tracks on the final actors' episodes
+        pre = sw.pretrained_dir(out, seed)
+        start = [dict(r, method=PRETRAINED) for r in rows
+                 if r["seed"] == seed and r["epoch"] == 0 and r["track"] == base.track][:1]
+        if start and (pre / TRACKS_FILE).exists():
+            per_round = (base.n_testing_episodes + base.explore_episodes) * base.l_testing_episodes
+            rows += start + _track_rows(pre, PRETRAINED, seed, per_round)
     table = table or out / "racing_peers.csv"
     write_csv(table, COLUMNS, rows)
     if rows:
@@ -158,7 +186,7 @@ def plot_peers(path: Path, rows: Sequence[dict[str, Any]], track: str) -> None:
     """% of the bot's mean against samples on the training track, a curve and band per method."""
     from regq_agent.experiments.plots import _save, plt
 
-    stats = summarise([r for r in rows if r["track"] == track])
+    stats = summarise([r for r in rows if r["track"] == track and r["method"] != PRETRAINED])
     fig, ax = plt.subplots(figsize=(7, 4.2))
     for method in dict.fromkeys(r["method"] for r in rows):
         pts = sorted((s, m, sd) for (me, _, s), (m, sd, _) in stats.items() if me == method)
