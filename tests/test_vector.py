@@ -106,7 +106,8 @@ def test_a_workers_error_is_raised_here_with_its_car_and_leaves_no_reply_behind(
         envs.reset(seed=[-1, 1, 2, 3])
     # every reply of the failed calls was read: the next reset and step are the single envs'
     ref = SyncVectorEnv([lambda: gym.make("RegQRacing-v0", **KW) for _ in range(4)])
-    _assert_same_step((*envs.reset(seed=7)[:1], 0, 0, 0, {}), (*ref.reset(seed=7)[:1], 0, 0, 0, {}))
+    (a_obs, a_info), (b_obs, b_info) = envs.reset(seed=7), ref.reset(seed=7)
+    _assert_same_step((a_obs, 0, 0, 0, a_info), (b_obs, 0, 0, 0, b_info))
     actions = np.full((4, 1), 0.2, np.float32)
     _assert_same_step(envs.step(actions), ref.step(actions))
     envs._procs[0].kill()

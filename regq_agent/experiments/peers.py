@@ -115,10 +115,15 @@ def peers(base: RacingConfig, methods: Sequence[str], seeds: Sequence[int], out:
     return aggregate_peers(out, table)
 
 
+def _samples_per_round(cfg: RacingConfig) -> int:
+    """Env samples one epoch's round collects: its test and exploration episodes' steps."""
+    return (cfg.n_testing_episodes + cfg.explore_episodes) * cfg.l_testing_episodes
+
+
 def _rows_of(run: Path, method: str, seed: int, cfg: RacingConfig) -> list[dict[str, Any]]:
     bot, tests = sw.read_metrics(run)
     bot_mean = float(np.mean([b.total_reward for b in bot]))
-    per_round = (cfg.n_testing_episodes + cfg.explore_episodes) * cfg.l_testing_episodes
+    per_round = _samples_per_round(cfg)
     rows = []
     for e in sorted({r.epoch for r in tests if r.epoch <= cfg.epochs}):
         eps = [r for r in tests if r.epoch == e]
@@ -164,8 +169,7 @@ def aggregate_peers(out: Path, table: Path | None = None) -> list[dict[str, Any]
         start = [dict(r, method=PRETRAINED) for r in rows
                  if r["seed"] == seed and r["epoch"] == 0 and r["track"] == base.track][:1]
         if start and (pre / TRACKS_FILE).exists():
-            per_round = (base.n_testing_episodes + base.explore_episodes) * base.l_testing_episodes
-            rows += start + _track_rows(pre, PRETRAINED, seed, per_round)
+            rows += start + _track_rows(pre, PRETRAINED, seed, _samples_per_round(base))
     table = table or out / "racing_peers.csv"
     write_csv(table, COLUMNS, rows)
     if rows:
