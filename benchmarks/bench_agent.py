@@ -5,8 +5,11 @@
 For each precision (``fp32``; ``bf16``: autocast with float32 master weights, see
 ``regq_agent.precision``), alternated ``--repeats`` times: feature-network images/s (frozen,
 batch 1, 5 and 32; fine-tuning at batch 32), ms per critic and per actor Adam step at batch 64
-with the given widths (Table I: 2002 / 2005), env steps/s of lockstep test episodes (5 envs,
-features + actor per step). Each figure is the median over the repeats, after one untimed call.
+with the given widths (Table I: 2002 / 2005) under the ``paper`` preset's update rules, the
+critic phase's one-off next-action pass, env steps/s of lockstep test episodes (5 envs,
+features + actor per step), and from these the minutes of one Table-I epoch (12,500 critic +
+12,500 actor steps, 5 x 3000 test steps). Each figure is the median over the repeats, after one
+untimed call.
 Also the feature buffer's bytes per step, the paper preset's buffer size and the peak RSS.
 """
 
@@ -30,6 +33,7 @@ from regq_agent.racing.config import PRESETS
 from regq_agent.racing.features import FeatureNet
 from regq_agent.racing.greedy import make_env, run_test_episodes, update_actor, update_critic
 from regq_agent.racing.replay import FeatureReplayBuffer
+from regq_agent.racing.updates import next_actions
 
 PRECISIONS = ("fp32", "bf16")
 
@@ -41,6 +45,11 @@ def seconds(fn: Callable[[], object], n: int) -> float:
     for _ in range(n):
         fn()
     return (time.perf_counter() - start) / n
+
+
+def is_duration(key: str) -> bool:
+    """Whether a figure's unit (the word after its first comma) is a time: less is faster."""
+    return key.split(", ", 1)[1].split(" ", 1)[0] in ("ms", "s", "min")
 
 
 def measure(prec: str, args: argparse.Namespace, frames: np.ndarray,
@@ -63,25 +72,41 @@ def measure(prec: str, args: argparse.Namespace, frames: np.ndarray,
         out[f"features, frozen, images/s (batch {b})"] = b / seconds(
             lambda b=b: net.features(frames[:b]), max(3, 64 // b))
 
-    cfg = PRESETS["cpu"].replace(n_gd_update_critic=args.updates,
-                                 n_gd_update_actor=args.updates, batch_size=64)
+    # the paper preset's update rules (boundary samples, eq. (8) rho weighted by Q(x, ref))
+    cfg = PRESETS["paper"].replace(device="cpu", n_gd_update_critic=args.updates,
+                                   n_gd_update_actor=args.updates)
     actor = set_precision(Actor(1001, 1, (args.hidden, args.hidden)), prec)
     critic = set_precision(Critic(1001, 1, (args.hidden + 3, args.hidden + 3)), prec)
     gen = torch.Generator().manual_seed(0)
     c_opt = torch.optim.Adam(critic.parameters(), lr=1e-5, fused=True)
     a_opt = torch.optim.Adam(actor.parameters(), lr=1e-4, fused=True)
     acting = copy.deepcopy(actor)
-    out[f"critic step, ms (batch 64, width {args.hidden + 3})"] = 1000 * seconds(
-        lambda: update_critic(cfg, critic, acting, buffer, c_opt, gen), 1) / args.updates
-    out[f"actor step, ms (batch 64, width {args.hidden})"] = 1000 * seconds(
+    # a critic phase computes the TD target's next actions once for the whole buffer
+    # (update_critic's precompute), then takes its steps; the two parts are timed apart
+    pre_s = seconds(lambda: next_actions([acting], buffer), 1)
+    phase_s = seconds(lambda: update_critic(cfg, critic, acting, buffer, c_opt, gen,
+                                            precompute=True), 1)
+    critic_ms = 1000 * max(0.0, phase_s - pre_s) / args.updates
+    out[f"critic step, ms (batch 64, width {args.hidden + 3}, boundary samples)"] = critic_ms
+    out["next actions, s per 15,000 transitions"] = pre_s * 15_000 / len(buffer)
+    actor_ms = 1000 * seconds(
         lambda: update_actor(cfg, actor, critic, buffer, a_opt, gen), 1) / args.updates
+    out[f"actor step, ms (batch 64, width {args.hidden})"] = actor_ms
 
     ep_cfg = PRESETS["cpu"].replace(l_testing_episodes=args.episode_steps)
     envs = [make_env(ep_cfg) for _ in range(ep_cfg.n_testing_episodes)]
     scratch = FeatureReplayBuffer(10 * args.episode_steps, 1001, 1)
     steps = ep_cfg.l_testing_episodes * len(envs)
-    out[f"test episodes, env steps/s ({len(envs)} envs in lockstep)"] = steps / seconds(
+    test_rate = steps / seconds(
         lambda: run_test_episodes(ep_cfg, envs, net, actor, scratch, epoch=0), 1)
+    out[f"test episodes, env steps/s ({len(envs)} envs in lockstep)"] = test_rate
+    # Table I's epoch at epoch 1 (15,000 transitions in the buffer), from the figures above
+    paper = PRESETS["paper"]
+    test_steps = paper.n_testing_episodes * paper.l_testing_episodes
+    out["Table-I epoch, min (from the figures above)"] = (
+        paper.n_gd_update_critic * critic_ms / 1000 + out["next actions, s per 15,000 "
+                                                          "transitions"]
+        + paper.n_gd_update_actor * actor_ms / 1000 + test_steps / test_rate) / 60
     return out
 
 
@@ -113,7 +138,7 @@ def main() -> None:
     print(f"\n{'figure':58s} {'fp32':>10s} {'bf16':>10s} {'bf16 gain':>10s}")
     for key in med["fp32"]:
         a, b = med["fp32"][key], med["bf16"][key]
-        gain = a / b if "ms" in key else b / a  # > 1: bf16 faster
+        gain = a / b if is_duration(key) else b / a  # > 1: bf16 faster
         print(f"{key:58s} {a:10.1f} {b:10.1f} {gain:9.2f}x")
         rec.add(f"{key}, fp32", a)
         rec.add(f"{key}, bf16", b)

@@ -162,6 +162,35 @@ class Critic(nn.Module):
             out = self.net(x).squeeze(1)
         return out.float()
 
+    def encode_state(self, feat: Tensor, prev_feat: Tensor, prev_action: Tensor) -> Tensor:
+        """FC1's pre-activation without the action's term, ``(B, H1)``: ``W_x [f(x_t),
+        f(x_{t-1})] + W_p c_{t-1} + b``. With :meth:`q_from_state`, one state is rated at
+        several actions for the cost of one FC1 pass (FC1 is half the critic's work)."""
+        _check_input("feat", feat, self.feature_dim)
+        b = feat.shape[0]
+        _check_input("prev_feat", prev_feat, self.feature_dim, b)
+        _check_input("prev_action", prev_action, self.action_dim, b)
+        x = torch.cat([feat, prev_feat, torch.zeros_like(prev_action), prev_action], dim=1)
+        with compute(self, feat):
+            return self.net[0](x)
+
+    def q_from_state(self, state: Tensor, action: Tensor) -> Tensor:
+        """Q of the state that :meth:`encode_state` gave, ``state (B, H1)``, at ``action``
+        ``(B, d)`` -> ``(B,)``, or at ``K`` actions ``(K, B, d)`` -> ``(K, B)``. Equals
+        :meth:`forward` up to float rounding (the action's FC1 term is added, not
+        concatenated)."""
+        if action.ndim not in (2, 3) or action.shape[-1] != self.action_dim or (
+                action.shape[-2] != state.shape[0]):
+            raise ValueError(f"action must have shape (B, {self.action_dim}) or (K, B, "
+                             f"{self.action_dim}) with B = {state.shape[0]}, got "
+                             f"{tuple(action.shape)}")
+        col = 2 * self.feature_dim
+        w_action = self.net[0].weight[:, col:col + self.action_dim]  # (H1, d)
+        with compute(self, state):
+            h = state + action.to(state.dtype) @ w_action.t().to(state.dtype)  # (..., B, H1)
+            out = self.net[1:](h.reshape(-1, h.shape[-1])).reshape(action.shape[:-1])
+        return out.float()
+
 
 def _init_output_layer(layer: nn.Linear, limit: float = 3e-3) -> None:
     # Baselines DDPG: final layer weights uniform(-3e-3, 3e-3) so early outputs are near 0.

@@ -63,6 +63,27 @@ def test_critic_shapes_and_gradients():
     assert action.grad is not None and action.grad.shape == (4, 2)
 
 
+@pytest.mark.parametrize("layer_norm", [False, True])
+def test_critic_shared_state_term_equals_forward(layer_norm):
+    # encode_state + q_from_state: the same Q and the same gradients as forward on each action
+    torch.manual_seed(0)
+    critic = Critic(feature_dim=7, action_dim=2, hidden=(9, 5), layer_norm=layer_norm)
+    feat, prev, prev_a = torch.randn(4, 7), torch.randn(4, 7), torch.rand(4, 2) * 2 - 1
+    actions = (torch.rand(3, 4, 2) * 2 - 1).requires_grad_(True)
+    direct = torch.stack([critic(feat, prev, a, prev_a) for a in actions])
+    grads = torch.autograd.grad(direct.square().sum(), [actions, *critic.parameters()])
+    state = critic.encode_state(feat, prev, prev_a)
+    shared = critic.q_from_state(state, actions)
+    assert shared.shape == (3, 4)
+    torch.testing.assert_close(shared, direct, rtol=1e-5, atol=1e-6)
+    shared_grads = torch.autograd.grad(shared.square().sum(), [actions, *critic.parameters()])
+    for g, h in zip(grads, shared_grads, strict=True):
+        torch.testing.assert_close(h, g, rtol=1e-5, atol=1e-6)
+    torch.testing.assert_close(critic.q_from_state(state, actions[1]), direct[1])
+    with pytest.raises(ValueError, match=r"action must have shape"):
+        critic.q_from_state(state, torch.zeros(3, 2))
+
+
 def test_critic_has_no_output_nonlinearity():
     critic = Critic(feature_dim=2, action_dim=1, hidden=(4,))
     with torch.no_grad():

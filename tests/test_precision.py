@@ -73,6 +73,18 @@ def test_bf16_critic_step_agrees_with_fp32_and_keeps_fp32_state():
         assert state["exp_avg_sq"].dtype == torch.float32
 
 
+def test_bf16_shared_state_term_stays_close_to_fp32():
+    torch.manual_seed(0)
+    critic = Critic(F, 1, (256, 256))
+    critic16 = precision.set_precision(copy.deepcopy(critic), "bf16")
+    feat, prev, a, pa, _ = _batch(64)
+    actions = torch.stack([a, torch.full_like(a, -1.0), torch.full_like(a, 1.0)])
+    q = torch.stack([critic(feat, prev, x, pa) for x in actions])
+    q16 = critic16.q_from_state(critic16.encode_state(feat, prev, pa), actions)
+    assert q16.dtype == torch.float32
+    assert (q16 - q).abs().max().item() < 2e-2 * max(1.0, q.abs().max().item())
+
+
 def test_bf16_actor_and_features_stay_close_to_fp32():
     torch.manual_seed(0)
     actor = Actor(F, 1, (256, 256))

@@ -15,6 +15,7 @@ from regq_agent.racing import greedy
 from regq_agent.racing.config import PRESETS
 from regq_agent.racing.diagnostics import CURVE_ACTIONS, DIAGNOSTIC_COLUMNS, TRAINING_COLUMNS
 from regq_agent.racing.replay import FeatureReplayBuffer
+from regq_agent.racing.updates import next_actions
 from tests.conftest import TINY
 
 F, D = 6, 1
@@ -39,12 +40,13 @@ def _nets(seed: int = 0):
     return Actor(F, D, (8,)), Critic(F, D, (8,))
 
 
-def _critic_loss(cfg, weight_of_boundary):
+def _critic_loss(cfg, weight_of_boundary, precompute=None):
     """update_critic's reported loss for one step against the loss computed here by hand."""
     actor, critic = _nets()
     buf = _buffer()
     opt = torch.optim.SGD(critic.parameters(), lr=0.0)
-    reported = greedy.update_critic(cfg, critic, actor, buf, opt, torch.Generator().manual_seed(5))
+    reported = greedy.update_critic(cfg, critic, actor, buf, opt, torch.Generator().manual_seed(5),
+                                    precompute=precompute)
     b = buf.sample(cfg.batch_size, torch.Generator().manual_seed(5))
     with torch.no_grad():
         target = td_target(b.reward * cfg.reward_scale,
@@ -58,10 +60,31 @@ def _critic_loss(cfg, weight_of_boundary):
     return reported, float(td + weight_of_boundary * bl)
 
 
+@pytest.mark.parametrize("precompute", [False, True])
 @pytest.mark.parametrize("weight", [0.0, 1.0, 2.5])
-def test_boundary_weight_scales_the_boundary_rows_of_the_critic_loss(weight):
-    reported, expected = _critic_loss(CFG.replace(boundary_weight=weight), weight)
+def test_boundary_weight_scales_the_boundary_rows_of_the_critic_loss(weight, precompute):
+    reported, expected = _critic_loss(CFG.replace(boundary_weight=weight), weight, precompute)
     assert reported == pytest.approx(expected, rel=1e-5)
+
+
+@pytest.mark.parametrize("with_proposer", [False, True])
+def test_precomputed_next_actions_give_the_same_critic_steps(with_proposer):
+    # the TD target's pi(x') once per stored transition, or once per sampled row: same steps
+    cfg = CFG.replace(n_gd_update_critic=5)
+    runs = []
+    for precompute in (False, True):
+        actor, critic = _nets()
+        proposer = Actor(F, D, (8,)) if with_proposer else None
+        opt = torch.optim.Adam(critic.parameters(), lr=1e-2)
+        loss = greedy.update_critic(cfg, critic, actor, _buffer(), opt,
+                                    torch.Generator().manual_seed(5), proposer=proposer,
+                                    precompute=precompute)
+        runs.append((loss, [p.detach().clone() for p in critic.parameters()]))
+    (loss_a, params_a), (loss_b, params_b) = runs
+    assert loss_b == pytest.approx(loss_a, rel=1e-5)
+    for a, b in zip(params_a, params_b, strict=True):
+        torch.testing.assert_close(b, a, rtol=1e-5, atol=1e-6)
+    assert next_actions([_nets()[0]], _buffer()).shape == (1, 1000, D)
 
 
 def test_boundary_augmentation_off_is_boundary_weight_zero():

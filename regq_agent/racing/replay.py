@@ -266,8 +266,20 @@ class FeatureReplayBuffer:
             generator: ``numpy.random.Generator`` or ``torch.Generator`` for reproducible
                 draws (``None``: a fresh, unseeded numpy generator).
         """
+        return self.batch(self.sample_slots(batch_size, generator))
+
+    def sample_slots(self, batch_size: int, generator: Generator | None = None) -> Tensor:
+        """The slots :meth:`sample` would draw (same draws from ``generator``), ``(B,)`` int64."""
         valid = self._valid_slots()
-        idx = torch.from_numpy(valid[sample_indices(valid.size, batch_size, generator)])
+        return torch.from_numpy(valid[sample_indices(valid.size, batch_size, generator)])
+
+    def valid_slots(self) -> Tensor:
+        """Every slot that holds a complete transition, ``(len(self),)`` int64, ascending."""
+        return torch.from_numpy(self._valid_slots())
+
+    def batch(self, idx: Tensor) -> FeatureBatch:
+        """The transitions in slots ``idx`` (``(B,)`` int64, from :meth:`sample_slots` or
+        :meth:`valid_slots`)."""
         prev = torch.where(self._is_first[idx], idx, (idx - 1) % self.capacity)
         nxt = (idx + 1) % self.capacity
         dev = self.device

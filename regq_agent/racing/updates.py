@@ -27,8 +27,8 @@ from regq_agent.racing.config import RacingConfig
 from regq_agent.racing.data import LabelledDataset
 from regq_agent.racing.replay import FeatureBatch, FeatureReplayBuffer
 
-__all__ = ["actor_batch", "regulariser_distance", "regulariser_weight", "update_actor",
-           "update_critic"]
+__all__ = ["actor_batch", "next_actions", "regulariser_distance", "regulariser_weight",
+           "update_actor", "update_critic"]
 
 
 def regulariser_distance(cfg: RacingConfig, pi: Tensor, ref: Tensor) -> Tensor:
@@ -72,38 +72,65 @@ def actor_batch(cfg: RacingConfig, buffer: FeatureReplayBuffer,
         for f in FeatureBatch._fields))
 
 
+NEXT_ACTION_CHUNK = 4096  # replay rows per batch when the next actions are precomputed
+
+
+def next_actions(actors: list[Actor], buffer: FeatureReplayBuffer) -> Tensor:
+    """``pi(x_{i+1})`` of each actor for every transition slot ``i``, ``(A, capacity, d)``
+    (rows of slots without a transition are 0), in batches of ``NEXT_ACTION_CHUNK``."""
+    out = torch.zeros(len(actors), buffer.capacity, buffer.action_dim)
+    with torch.no_grad():
+        for slots in buffer.valid_slots().split(NEXT_ACTION_CHUNK):
+            b = buffer.batch(slots)
+            for k, actor in enumerate(actors):
+                out[k, slots] = actor(b.next_feat, b.next_prev_feat).cpu()
+    return out
+
+
 def update_critic(
     cfg: RacingConfig, critic: Critic, actor: Actor, buffer: FeatureReplayBuffer,
     opt: torch.optim.Optimizer, gen: torch.Generator, steps: int | None = None,
-    proposer: Actor | None = None,
+    proposer: Actor | None = None, precompute: bool | None = None,
 ) -> float:
     """``steps`` (N_GD_UPDATE_CRITIC) Adam steps on (6) plus ``boundary_weight`` times the
     boundary samples' Q(x, t1) = Q(x, t2) = 0; returns the mean loss. ``actor`` is the acting
     actor (it gives the TD target's next action). With ``proposer`` (method ``ibrl``) the next
     action is whichever of the two actors' proposals the critic rates higher. Method
-    ``dagger`` has no critic: no step is taken and the loss is NaN."""
+    ``dagger`` has no critic: no step is taken and the loss is NaN.
+
+    The actors do not change during these steps, so their next actions can be computed once
+    for every stored transition (:func:`next_actions`) instead of once per sampled row:
+    ``precompute`` ``None`` does so when the buffer holds fewer transitions than the steps
+    sample (``steps * batch_size``); the results agree up to float rounding."""
     if cfg.method == "dagger":
         return math.nan
     steps = cfg.n_gd_update_critic if steps is None else steps
     boundary = cfg.boundary_augmentation and cfg.boundary_weight > 0
+    if precompute is None:
+        precompute = len(buffer) < steps * cfg.batch_size
+    actors = [actor] if proposer is None else [actor, proposer]
+    cached = next_actions(actors, buffer) if precompute and steps > 0 else None
     total = 0.0
     for _ in tqdm(range(steps), desc="critic updates", unit="step", leave=False):
-        b = buffer.sample(cfg.batch_size, gen)
+        slots = buffer.sample_slots(cfg.batch_size, gen)
+        b = buffer.batch(slots)
         # ---- TD target r + gamma Q(x', pi(x')), with the next state's previous action = c_i
         with torch.no_grad():
-            next_action = actor(b.next_feat, b.next_prev_feat)
-            q_next = critic(b.next_feat, b.next_prev_feat, next_action, b.next_prev_action)
+            proposals = (cached[:, slots].to(b.feat.device) if cached is not None else
+                         torch.stack([a(b.next_feat, b.next_prev_feat) for a in actors]))
+            next_action = proposals[0]
             if proposer is not None:  # ibrl: Q at the better of the two proposals
-                q_il = critic(b.next_feat, b.next_prev_feat,
-                              proposer(b.next_feat, b.next_prev_feat), b.next_prev_action)
-                q_next = torch.maximum(q_next, q_il)
+                next_state = critic.encode_state(b.next_feat, b.next_prev_feat,
+                                                 b.next_prev_action)
+                q_next = critic.q_from_state(next_state, proposals).amax(0)
+            else:
+                q_next = critic(b.next_feat, b.next_prev_feat, next_action, b.next_prev_action)
             target = td_target(b.reward * cfg.reward_scale, q_next, cfg.gamma, b.terminated)
         if boundary:
-            # ---- one forward pass for the real and the two boundary samples Q(x, t1), Q(x, t2)
+            # ---- the real and the two boundary samples Q(x, t1), Q(x, t2) share FC1's state term
             low, high = boundary_actions(b.action)
-            q_all = critic(b.feat.repeat(3, 1), b.prev_feat.repeat(3, 1),
-                           torch.cat([b.action, low, high]), b.prev_action.repeat(3, 1))
-            q, q_low, q_high = q_all.chunk(3)
+            state = critic.encode_state(b.feat, b.prev_feat, b.prev_action)
+            q, q_low, q_high = critic.q_from_state(state, torch.stack([b.action, low, high]))
             loss = critic_td_loss(q, target) + cfg.boundary_weight * boundary_loss(q_low, q_high)
         else:
             q = critic(b.feat, b.prev_feat, b.action, b.prev_action)
@@ -152,11 +179,14 @@ def update_actor(
                 group["lr"] = cfg.actor_lr * min(1.0, (step0 + k + 1) / cfg.actor_lr_warmup_steps)
         b = actor_batch(cfg, buffer, dataset, gen)
         pi = actor(b.feat, b.prev_feat)
-        q_pi = (critic(b.feat, b.prev_feat, pi, b.prev_action) if cfg.method != "dagger"
-                else torch.zeros(pi.shape[0]))
-        with torch.no_grad():  # w(x), a constant
-            q_ref = (critic(b.feat, b.prev_feat, b.ref_action, b.prev_action) if need_q_ref
-                     else torch.zeros_like(q_pi))
+        q_pi = q_ref = pi.new_zeros(pi.shape[0])
+        if cfg.method != "dagger":  # the frozen critic's FC1 state term serves pi and ref
+            with torch.no_grad():
+                state = critic.encode_state(b.feat, b.prev_feat, b.prev_action)
+            q_pi = critic.q_from_state(state, pi)
+            if need_q_ref:
+                with torch.no_grad():  # w(x), a constant
+                    q_ref = critic.q_from_state(state, b.ref_action)
         weight = regulariser_weight(cfg, q_ref)
         rho_value = regulariser_distance(cfg, pi, b.ref_action)
         loss = _actor_objective(cfg, q_pi, q_ref, weight, rho_value, pi, b.ref_action)
