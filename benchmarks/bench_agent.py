@@ -117,6 +117,9 @@ def main() -> None:
     parser.add_argument("--updates", type=int, default=30, help="timed steps per update kind")
     parser.add_argument("--episode-steps", type=int, default=100)
     parser.add_argument("--repeats", type=int, default=2, help="rounds per precision")
+    parser.add_argument("--precisions", nargs="+", choices=PRECISIONS, default=list(PRECISIONS),
+                        help="precisions to time (bf16 without AMX/AVX512-BF16 is emulated "
+                             "and slow)")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     torch.set_flush_denormal(True)  # as the racing trainer does
@@ -128,21 +131,28 @@ def main() -> None:
     buffer.add_episode(rng.normal(size=(5001, 1001)), rng.uniform(-1, 1, (5000, 1)),
                        rng.uniform(-1, 1, (5000, 1)), rng.uniform(0, 40, 5000))
 
-    rounds: dict[str, list[dict[str, float]]] = {p: [] for p in PRECISIONS}
+    rounds: dict[str, list[dict[str, float]]] = {p: [] for p in args.precisions}
     for r in range(args.repeats):
-        for prec in PRECISIONS:
+        for prec in args.precisions:
             rounds[prec].append(measure(prec, args, frames, buffer))
             print(f"round {r + 1} {prec} done", flush=True)
     med = {p: {k: statistics.median(x[k] for x in rs) for k in rs[0]}
            for p, rs in rounds.items()}
-    print(f"\n{'figure':58s} {'fp32':>10s} {'bf16':>10s} {'bf16 gain':>10s}")
-    for key in med["fp32"]:
-        a, b = med["fp32"][key], med["bf16"][key]
-        gain = a / b if is_duration(key) else b / a  # > 1: bf16 faster
-        print(f"{key:58s} {a:10.1f} {b:10.1f} {gain:9.2f}x")
-        rec.add(f"{key}, fp32", a)
-        rec.add(f"{key}, bf16", b)
-        rec.add(f"{key}, bf16 speed-up", gain)
+    names = list(med)
+    both = names == list(PRECISIONS)
+    print(f"\n{'figure':58s} " + " ".join(f"{p:>10s}" for p in names)
+          + (f" {'bf16 gain':>10s}" if both else ""))
+    for key in med[names[0]]:
+        values = [med[p][key] for p in names]
+        line = f"{key:58s} " + " ".join(f"{v:10.1f}" for v in values)
+        for p, v in zip(names, values, strict=True):
+            rec.add(f"{key}, {p}", v)
+        if both:
+            a, b = values
+            gain = a / b if is_duration(key) else b / a  # > 1: bf16 faster
+            line += f" {gain:9.2f}x"
+            rec.add(f"{key}, bf16 speed-up", gain)
+        print(line)
     print(f"feature buffer: {buffer.bytes_per_step} bytes per step; paper preset's buffer "
           f"({PRESETS['paper'].replay_capacity} steps): "
           f"{PRESETS['paper'].replay_capacity * buffer.bytes_per_step / 2**20:.0f} MiB")
