@@ -3,8 +3,9 @@
     python results/tables.py            # prints the markdown tables, rewrites the PNGs
 
 Inputs (all in results/): ``mujoco_fig6.csv`` (Fig. 6; ``mujoco_fig6_100k.csv``, the earlier
-100k-step run, is tabled beside it), every ``racing_*_seed*/`` run folder
-(``metrics.csv`` + ``config.json``, copied from ``runs/``) and the diagnostic runs in
+100k-step run, is tabled beside it), every ``racing_*_seed*/`` and
+``racing_paper_preset/seed_*/`` run folder (``metrics.csv`` + ``config.json``, copied from
+``runs/``) and the diagnostic runs in
 ``racing_probes/`` (the same files; each folder's ``config.json`` is its whole command), the
 ablation's and the peers' trial folders (``racing_ablation/``, ``racing_peers/``: the layout
 of ``--out``, with its ``ablation.json`` / ``peers.json``).
@@ -38,10 +39,12 @@ HERE = Path(__file__).resolve().parent
 VARIANTS = {"0": "alpha = 0 (DDPG)", "0.1": "alpha = 0.1", "decay": "alpha decay"}
 
 
-def mujoco_table(path: Path, last_k: int = 3, plot: bool = True) -> str:
+def mujoco_table(path: Path, last_k: int = 3, plot: bool = True,
+                 up_to: int | None = None) -> str:
     """Per task and variant: mean +- std over seeds of the mean of the last ``last_k`` evals
-    (and, with ``plot``, the Fig. 6 PNGs rewritten from ``path``)."""
-    rows = list(csv.DictReader(path.open()))
+    (only those at or before ``up_to`` env steps, if given; and, with ``plot``, the Fig. 6
+    PNGs rewritten from ``path``)."""
+    rows = [r for r in csv.DictReader(path.open()) if up_to is None or int(r["steps"]) <= up_to]
     by: dict[tuple[str, str, int], list[tuple[int, float]]] = defaultdict(list)
     for r in rows:
         key = (r["env"], r["variant"], int(r["seed"]))
@@ -275,12 +278,19 @@ def main() -> None:
     fig6 = HERE / "mujoco_fig6.csv"
     print("## MuJoCo (Fig. 6)\n")
     print(mujoco_table(fig6) if fig6.exists() else f"({fig6} missing)")
+    for at in (100_000, 270_000):  # the earlier horizon; the paper's Hopper discussion
+        if fig6.exists():
+            print(f"\n## MuJoCo (Fig. 6), the same trials at {at:,} env steps\n")
+            print(mujoco_table(fig6, plot=False, up_to=at))
     earlier = HERE / "mujoco_fig6_100k.csv"
     if earlier.exists():
         print("\n## MuJoCo (Fig. 6), the earlier 100k-step run (mujoco_fig6_100k.csv)\n")
         print(mujoco_table(earlier, plot=False))
     for run in sorted(HERE.glob("racing_*_seed*")):
         print(f"\n## Racing, {run.name}\n")
+        print(racing_table(run))
+    for run in sorted(HERE.glob("racing_paper_preset/seed_*")):
+        print(f"\n## Racing, the paper preset (Table I), {run.name}\n")
         print(racing_table(run))
     defaults = sorted(HERE.glob("racing_cpu_alpha100_seed*"))
     if defaults:
