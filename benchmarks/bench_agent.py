@@ -88,7 +88,8 @@ def measure(prec: str, args: argparse.Namespace, frames: np.ndarray,
                                             precompute=True), 1)
     critic_ms = 1000 * max(0.0, phase_s - pre_s) / args.updates
     out[f"critic step, ms (batch 64, width {args.hidden + 3}, boundary samples)"] = critic_ms
-    out["next actions, s per 15,000 transitions"] = pre_s * 15_000 / len(buffer)
+    pass_s = pre_s * 15_000 / len(buffer)  # Table I's epoch 1 holds 15,000 transitions
+    out["next actions, s per 15,000 transitions"] = pass_s
     actor_ms = 1000 * seconds(
         lambda: update_actor(cfg, actor, critic, buffer, a_opt, gen), 1) / args.updates
     out[f"actor step, ms (batch 64, width {args.hidden})"] = actor_ms
@@ -104,8 +105,7 @@ def measure(prec: str, args: argparse.Namespace, frames: np.ndarray,
     paper = PRESETS["paper"]
     test_steps = paper.n_testing_episodes * paper.l_testing_episodes
     out["Table-I epoch, min (from the figures above)"] = (
-        paper.n_gd_update_critic * critic_ms / 1000 + out["next actions, s per 15,000 "
-                                                          "transitions"]
+        paper.n_gd_update_critic * critic_ms / 1000 + pass_s
         + paper.n_gd_update_actor * actor_ms / 1000 + test_steps / test_rate) / 60
     return out
 
