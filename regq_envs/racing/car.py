@@ -107,6 +107,10 @@ class CarSpec:
             raise ValueError(f"car {source}: brake_front_share must lie in [0, 1]")
 
 
+_set_force = pymunk.Body.force.fset
+_set_torque = pymunk.Body.torque.fset
+
+
 class Car:
     """One car in a pymunk space.
 
@@ -119,11 +123,22 @@ class Car:
         self.spec = spec
         self.space = space
         s = spec
-        self._load_front_n = s.mass_kg * GRAVITY_MPS2 * s.rear_axle_m / s.wheelbase_m
-        self._load_rear_n = s.mass_kg * GRAVITY_MPS2 * s.front_axle_m / s.wheelbase_m
-        self._mass_front = self._load_front_n / GRAVITY_MPS2
-        self._mass_rear = self._load_rear_n / GRAVITY_MPS2
+        load_front_n = s.mass_kg * GRAVITY_MPS2 * s.rear_axle_m / s.wheelbase_m
+        load_rear_n = s.mass_kg * GRAVITY_MPS2 * s.front_axle_m / s.wheelbase_m
         self._steer_lock_rad = math.radians(s.steer_lock_deg)
+        # per axle: (arm from the centre of mass along the car's x (m), the axle's share of the
+        # mass (kg), friction-circle radius on tarmac and on grass (N), cornering stiffness
+        # (N/rad), brake share, driven); products of the spec's numbers are formed here once
+        self._front = (s.front_axle_m, load_front_n / GRAVITY_MPS2, s.tyre_mu * load_front_n,
+                       s.grass_mu * load_front_n, s.cornering_stiffness_front_n_per_rad,
+                       s.brake_front_share, False)
+        self._rear = (-s.rear_axle_m, load_rear_n / GRAVITY_MPS2, s.tyre_mu * load_rear_n,
+                      s.grass_mu * load_rear_n, s.cornering_stiffness_rear_n_per_rad,
+                      1.0 - s.brake_front_share, True)
+        # resistance: 0.5 rho CdA (N s^2/m^2) and the rolling force on tarmac / grass (N)
+        self._drag_n_per_mps2 = 0.5 * s.air_density_kg_m3 * s.drag_area_m2
+        self._rolling_n = s.rolling_resistance * s.mass_kg * GRAVITY_MPS2
+        self._rolling_grass_n = s.grass_rolling_resistance * s.mass_kg * GRAVITY_MPS2
         moment = pymunk.moment_for_box(s.mass_kg, (s.length_m, s.width_m))
         self.body = pymunk.Body(s.mass_kg, moment)
         self.shape = pymunk.Poly.create_box(self.body, (s.length_m, s.width_m), radius=0.05)
@@ -149,6 +164,34 @@ class Car:
         return math.hypot(vx, vy)
 
     # -- dynamics ----------------------------------------------------------------------------
+    def drive(self, steer: float, throttle: float, brake: float, dt_s: float, substeps: int,
+              x0_m: float, y0_m: float, tx: float, ty: float, half_width_m: float) -> None:
+        """Hold the controls for ``substeps`` physics steps of ``dt_s`` s each.
+
+        Before each step, an axle is on grass when its lateral offset from the centre-line
+        point ``(x0_m, y0_m)``, in the frame of the unit tangent ``(tx, ty)``, exceeds
+        ``half_width_m``; then the forces are set as :meth:`apply_controls` sets them and the
+        space steps.
+
+        Args:
+            steer: steering input in [-1, 1] of full lock (positive = left).
+            throttle: in [0, 1].
+            brake: in [0, 1].
+        """
+        body, space = self.body, self.space
+        front, rear = self.spec.front_axle_m, self.spec.rear_axle_m
+        cos, sin = math.cos, math.sin
+        for _ in range(substeps):
+            x, y = body.position
+            h = body.angle
+            c, s = cos(h), sin(h)
+            # lateral offsets of the axles, as Track.frame computes them
+            lat_f = -(x + front * c - x0_m) * ty + (y + front * s - y0_m) * tx
+            lat_r = -(x - rear * c - x0_m) * ty + (y - rear * s - y0_m) * tx
+            self._set_forces(h, c, s, steer, throttle, brake, abs(lat_f) > half_width_m,
+                             abs(lat_r) > half_width_m, dt_s)
+            space.step(dt_s)
+
     def apply_controls(
         self,
         steer: float,
@@ -167,34 +210,35 @@ class Car:
             front_on_grass, rear_on_grass: surface under each axle.
             dt_s: the substep length that caps the damping forces.
         """
+        theta = self.body.angle
+        self._set_forces(theta, math.cos(theta), math.sin(theta), steer, throttle, brake,
+                         front_on_grass, rear_on_grass, dt_s)
+
+    def _set_forces(self, theta: float, cos_t: float, sin_t: float, steer: float,
+                    throttle: float, brake: float, front_on_grass: bool, rear_on_grass: bool,
+                    dt_s: float) -> None:
+        """:meth:`apply_controls` given the body's angle ``theta`` (rad) and its cosine and
+        sine."""
         body = self.body
-        theta = body.angle
-        cos_t, sin_t = math.cos(theta), math.sin(theta)
         vx, vy = body.velocity
         omega = body.angular_velocity
-        delta = steer * self._steer_lock_rad
-
-        fx_total = 0.0
-        fy_total = 0.0
-        torque = 0.0
-        for is_front in (True, False):
-            fwx, fwy, tq = self._axle_force(
-                is_front, theta + delta if is_front else theta, cos_t, sin_t, vx, vy, omega,
-                throttle, brake, front_on_grass if is_front else rear_on_grass, dt_s)
-            fx_total += fwx
-            fy_total += fwy
-            torque += tq
+        axle = self._axle_force
+        ffx, ffy, ftq = axle(self._front, theta + steer * self._steer_lock_rad, cos_t, sin_t,
+                             vx, vy, omega, throttle, brake, front_on_grass, dt_s)
+        rfx, rfy, rtq = axle(self._rear, theta, cos_t, sin_t, vx, vy, omega, throttle, brake,
+                             rear_on_grass, dt_s)
         fx_res, fy_res = self._resistance(vx, vy, front_on_grass or rear_on_grass, dt_s)
-        body.force = (fx_total - fx_res, fy_total - fy_res)
-        body.torque = torque
+        _set_force(body, (0.0 + ffx + rfx - fx_res, 0.0 + ffy + rfy - fy_res))
+        _set_torque(body, 0.0 + ftq + rtq)
 
-    def _axle_force(self, is_front: bool, wheel_angle: float, cos_t: float, sin_t: float,
-                    vx: float, vy: float, omega: float, throttle: float, brake: float,
-                    grass: bool, dt_s: float) -> tuple[float, float, float]:
+    def _axle_force(self, axle: tuple[float, float, float, float, float, float, bool],
+                    wheel_angle: float, cos_t: float, sin_t: float, vx: float, vy: float,
+                    omega: float, throttle: float, brake: float, grass: bool,
+                    dt_s: float) -> tuple[float, float, float]:
         """One axle's tyre force in the world frame (N, N) and its torque about the centre of
-        mass (N m); ``wheel_angle`` is the wheels' heading (rad), ``cos_t, sin_t`` the body's."""
-        s = self.spec
-        arm = s.front_axle_m if is_front else -s.rear_axle_m
+        mass (N m); ``axle`` is ``self._front`` or ``self._rear``, ``wheel_angle`` the wheels'
+        heading (rad), ``cos_t, sin_t`` the body's."""
+        arm, axle_mass, f_max_tarmac, f_max_grass, stiffness, brake_share, driven = axle
         # velocity of the axle point: v + omega x r, r = arm * (cos, sin)
         rx, ry = arm * cos_t, arm * sin_t
         pvx = vx - omega * ry
@@ -202,24 +246,20 @@ class Car:
         cw, sw = math.cos(wheel_angle), math.sin(wheel_angle)
         v_long = pvx * cw + pvy * sw
         v_lat = -pvx * sw + pvy * cw
-        axle_mass = self._mass_front if is_front else self._mass_rear
-        mu = s.grass_mu if grass else s.tyre_mu
-        f_max = mu * (self._load_front_n if is_front else self._load_rear_n)
+        f_max = f_max_grass if grass else f_max_tarmac
 
         # lateral: linear in slip angle, capped by the one-substep damping limit
-        slip = math.atan2(v_lat, max(abs(v_long), 1.0))
-        f_lat = -slip * (s.cornering_stiffness_front_n_per_rad if is_front
-                         else s.cornering_stiffness_rear_n_per_rad)
+        f_lat = -math.atan2(v_lat, max(abs(v_long), 1.0)) * stiffness
         f_lat_cap = axle_mass * abs(v_lat) / dt_s
         f_lat = max(-f_lat_cap, min(f_lat_cap, f_lat))
 
         # longitudinal: drive (rear), brakes (both), capped so braking never reverses
         f_long = 0.0
-        if not is_front and throttle > 0.0:
+        if driven and throttle > 0.0:
+            s = self.spec
             f_long += throttle * min(s.engine_power_w / max(v_long, 1.0), s.max_drive_force_n)
         if brake > 0.0 and v_long != 0.0:
-            share = s.brake_front_share if is_front else 1.0 - s.brake_front_share
-            f_brake = brake * share * s.max_brake_force_n
+            f_brake = brake * brake_share * self.spec.max_brake_force_n
             f_brake = min(f_brake, axle_mass * abs(v_long) / dt_s)
             f_long -= math.copysign(f_brake, v_long)
 
@@ -244,12 +284,10 @@ class Car:
                     dt_s: float) -> tuple[float, float]:
         """Drag and rolling resistance (N, N, world frame) opposing the velocity ``(vx, vy)``
         m/s at the centre of mass, capped so one substep cannot reverse it."""
-        s = self.spec
         speed = math.hypot(vx, vy)
         if speed <= 1e-6:
             return 0.0, 0.0
-        crr = s.grass_rolling_resistance if on_grass else s.rolling_resistance
-        f_res = 0.5 * s.air_density_kg_m3 * s.drag_area_m2 * speed * speed
-        f_res += crr * s.mass_kg * GRAVITY_MPS2
-        f_res = min(f_res, s.mass_kg * speed / dt_s)
+        f_res = self._drag_n_per_mps2 * speed * speed
+        f_res += self._rolling_grass_n if on_grass else self._rolling_n
+        f_res = min(f_res, self.spec.mass_kg * speed / dt_s)
         return f_res * vx / speed, f_res * vy / speed

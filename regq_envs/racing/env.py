@@ -270,18 +270,9 @@ class RegQRacing(gym.Env[NDArray[Any], NDArray[np.float32]]):
         steer_lock_fraction = steer * self.steer_range
 
         car, track, body = self.car, self.track, self.car.body
-        spec = self.car_spec
-        hw = self._halfw[self._index]
-        for _ in range(self.physics_substeps):
-            x, y = body.position
-            h = body.angle
-            c, s = math.cos(h), math.sin(h)
-            front, rear = spec.front_axle_m, spec.rear_axle_m
-            _, lat_f = track.frame(self._index, x + front * c, y + front * s)
-            _, lat_r = track.frame(self._index, x - rear * c, y - rear * s)
-            car.apply_controls(steer_lock_fraction, throttle, brake, abs(lat_f) > hw,
-                               abs(lat_r) > hw, self._dt_sub)
-            self.space.step(self._dt_sub)
+        x0, y0, tx, ty = track.point_frame(self._index)
+        car.drive(steer_lock_fraction, throttle, brake, self._dt_sub, self.physics_substeps,
+                  x0, y0, tx, ty, self._halfw[self._index])
         self._time_s += CONTROL_DT_S
 
         x, y = body.position
@@ -398,14 +389,20 @@ class RegQRacing(gym.Env[NDArray[Any], NDArray[np.float32]]):
 
     def _observe_into(self, out: NDArray[Any]) -> None:
         """Write the observation into ``out`` (an array of the observation's shape)."""
-        out[...] = self._frame() if self._view is not None else self._state_vector()
+        if self._view is None:
+            out[...] = self._state_vector()
+        elif out.flags.c_contiguous and out.dtype == np.uint8:
+            self._frame(out)
+        else:
+            out[...] = self._frame()
 
-    def _frame(self) -> NDArray[np.uint8]:
-        """The pixel view with the speed bar, in the renderer's reused buffer."""
+    def _frame(self, out: NDArray[np.uint8] | None = None) -> NDArray[np.uint8]:
+        """The pixel view with the speed bar, written into ``out`` (C-contiguous, the
+        observation's shape) or else into the renderer's reused buffer; returns it."""
         body = self.car.body
         x, y = body.position
         assert self._view is not None
-        obs = self._view.render(x, y, body.angle)
+        obs = self._view.render(x, y, body.angle, out)
         speed_px = min(obs.shape[0], int(self.car.speed_mps / 80.0 * obs.shape[0]))
         obs[:, :2] = 0
         if speed_px:

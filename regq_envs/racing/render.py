@@ -1,8 +1,11 @@
 """Rendering: the track is drawn once into an image; each frame is one affine warp of it.
 
 ``cv2.warpAffine`` only computes the output pixels, so a 96x96 heading-up view costs the same on a
-5 km track as on a 1 km one. The car itself sits at a fixed place in a heading-up view, so it is a
-pre-computed sprite pasted with one masked copy.
+5 km track as on a 1 km one. The image is kept with a fourth (constant) channel because OpenCV's
+bilinear warp has a vectorised path for four channels and not for three; a colour conversion
+then drops the fourth channel, and the RGB pixels are the same as a three-channel warp gives.
+The car itself sits at a fixed place in a heading-up view, so it is a pre-computed sprite
+pasted with one masked copy.
 """
 
 from __future__ import annotations
@@ -29,7 +32,10 @@ Image = NDArray[np.uint8]
 
 
 class TrackImage:
-    """The whole track pre-rendered at ``ppm`` pixels per metre (RGB, uint8).
+    """The whole track pre-rendered at ``ppm`` pixels per metre.
+
+    ``rgba`` is the (H, W, 4) uint8 image (alpha 255) that views are warped from; ``image`` is
+    its (H, W, 3) RGB view.
 
     Args:
         track: the track to draw.
@@ -47,7 +53,12 @@ class TrackImage:
         texture = np.random.default_rng(12345).integers(-14, 15, size=(h, w, 1), dtype=np.int16)
         img = (np.array(GRASS_RGB, dtype=np.int16) + texture).clip(0, 255).astype(np.uint8)
         self._draw(img, track)
-        self.image = np.ascontiguousarray(img)
+        self.rgba = np.ascontiguousarray(cv2.cvtColor(img, cv2.COLOR_RGB2RGBA))
+
+    @property
+    def image(self) -> Image:
+        """The (H, W, 3) uint8 RGB image (a view of ``rgba``)."""
+        return self.rgba[..., :3]
 
     def to_px(self, xy: NDArray[np.float64]) -> NDArray[np.int32]:
         """World (k, 2) metres -> integer pixel (col, row), shifted for cv2's subpixel drawing."""
@@ -124,6 +135,7 @@ class ViewRenderer:
         self.v0 = self.height * car_row_frac
         self._ratio = image.ppm / self.ppm_view
         self._out = np.empty((self.height, self.width, 3), dtype=np.uint8)
+        self._out_rgba = np.empty((self.height, self.width, 4), dtype=np.uint8)
         mask, sprite = self._car_sprite(car)
         # the sprite's bounding box: a masked copy of it is cheaper than indexing the whole view
         rows, cols = np.nonzero(mask)
@@ -161,11 +173,16 @@ class ViewRenderer:
         const_row = img.ppm * (img.y_max - y_m) - r * (s * self.v0 + c * self.u0)
         return np.array([[r * s, -r * c, const_col], [r * c, r * s, const_row]])
 
-    def render(self, x_m: float, y_m: float, heading_rad: float) -> Image:
-        """A (height, width, 3) uint8 view; the returned array is reused by the next call."""
-        cv2.warpAffine(self.image.image, self.matrix(x_m, y_m, heading_rad),
-                       (self.width, self.height), dst=self._out,
+    def render(self, x_m: float, y_m: float, heading_rad: float,
+               out: Image | None = None) -> Image:
+        """A (height, width, 3) uint8 view of the car at ``(x_m, y_m)`` m heading
+        ``heading_rad``, written into ``out`` (a C-contiguous array of that shape) when given,
+        else into a buffer that the next call reuses; returns the array written."""
+        dst = self._out if out is None else out
+        cv2.warpAffine(self.image.rgba, self.matrix(x_m, y_m, heading_rad),
+                       (self.width, self.height), dst=self._out_rgba,
                        flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
-                       borderMode=cv2.BORDER_CONSTANT, borderValue=GRASS_RGB)
-        np.copyto(self._out[self._box], self._box_rgb, where=self._box_mask)
-        return self._out
+                       borderMode=cv2.BORDER_CONSTANT, borderValue=(*GRASS_RGB, 255))
+        cv2.cvtColor(self._out_rgba, cv2.COLOR_RGBA2RGB, dst=dst)
+        np.copyto(dst[self._box], self._box_rgb, where=self._box_mask)
+        return dst

@@ -27,6 +27,7 @@ import contextlib
 import itertools
 import multiprocessing as mp
 import pickle
+import select
 import time
 import traceback
 from collections.abc import Callable
@@ -98,6 +99,10 @@ def concat_columns(parts: list[dict[str, list[Any]]], sizes: list[int]) -> dict[
     """The columns of consecutive groups of cars (``sizes`` cars each) as one."""
     if len(parts) == 1:
         return parts[0]
+    first = parts[0].keys()
+    if all(part.keys() == first for part in parts):  # the usual case: one list per key
+        return {k: list(itertools.chain.from_iterable(part[k] for part in parts))
+                for k in first}
     keys = dict.fromkeys(k for part in parts for k in part)
     out: dict[str, list[Any]] = {}
     for k in keys:
@@ -241,13 +246,27 @@ class _Cars:
             env.close()
 
 
-def _next_command(conn: Connection, spin_s: float) -> Any:
-    """The next message on ``conn``: polled for up to ``spin_s`` seconds (a process that
-    sleeps between steps runs its next one markedly slower on these VMs), then waited for."""
-    deadline = time.perf_counter() + spin_s
-    while time.perf_counter() < deadline and not conn.poll():
-        pass
-    return conn.recv()
+class _Waiter:
+    """Reads the next message of one connection, polling for up to ``spin_s`` seconds first
+    (a process that sleeps between steps runs its next one markedly slower on these VMs), then
+    blocking. The poll is one ``poll(2)`` call on a poller made once, where the platform has
+    one (``Connection.poll`` builds a selector per call)."""
+
+    def __init__(self, conn: Connection, spin_s: float) -> None:
+        self.conn = conn
+        self.spin_s = spin_s
+        self._poller: Any = None
+        if spin_s > 0 and hasattr(select, "poll"):
+            self._poller = select.poll()
+            self._poller.register(conn.fileno(), select.POLLIN)
+
+    def __call__(self) -> Any:
+        if self.spin_s > 0:
+            deadline = time.perf_counter() + self.spin_s
+            ready = self._poller.poll if self._poller is not None else self.conn.poll
+            while not ready(0) and time.perf_counter() < deadline:
+                pass
+        return self.conn.recv()
 
 
 def _worker(conn: Connection, shm_name: str, layout: tuple[int, tuple[int, ...], tuple[int, ...]],
@@ -260,9 +279,10 @@ def _worker(conn: Connection, shm_name: str, layout: tuple[int, tuple[int, ...],
     shm = SharedMemory(name=shm_name)
     slots = _Slots.on(shm.buf, *layout)[lo:hi]
     cars = _Cars(hi - lo, max_steps, kwargs, same_step)
+    next_command = _Waiter(conn, spin_s)
     try:
         while True:
-            cmd, *args = _next_command(conn, spin_s)
+            cmd, *args = next_command()
             if cmd not in ("step", "reset"):
                 break
             try:
@@ -336,6 +356,7 @@ class RegQRacingVectorEnv(VectorEnv):
         self._spin_s = float(worker_spin_s)
         self._conns: list[Connection] = []
         self._procs: list[mp.process.BaseProcess] = []
+        self._waiters: list[_Waiter] = []
         layout = (num_envs, self.single_observation_space.shape,
                   self.single_action_space.shape)
         size = _Slots.nbytes(*layout)
@@ -354,6 +375,7 @@ class RegQRacingVectorEnv(VectorEnv):
             proc.start()
             child.close()
             self._conns.append(parent)
+            self._waiters.append(_Waiter(parent, self._spin_s))
             self._procs.append(proc)
 
     @staticmethod
@@ -421,10 +443,10 @@ class RegQRacingVectorEnv(VectorEnv):
             parts.append(own())
         except Exception as exc:  # re-raised below, after the replies are read
             error = exc
-        for k, conn in enumerate(self._conns, start=1):
+        for k, waiter in enumerate(self._waiters, start=1):
             lo, hi = self._slices[k]
             try:
-                reply = _next_command(conn, self._spin_s)
+                reply = waiter()
             except (EOFError, OSError):
                 proc = self._procs[k - 1]
                 proc.join(timeout=1)
