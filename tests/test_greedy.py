@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from regq_agent.checkpoint import CheckpointError
+from regq_agent.checkpoint import CheckpointError, load_checkpoint
 from regq_agent.racing import greedy
 from regq_agent.racing.greedy import CHECKPOINT, previous_index, train
 from regq_agent.run import main
@@ -74,6 +74,43 @@ def test_killed_run_resumes_to_the_same_results(tmp_path, monkeypatch):
     assert [r["total_reward"] for r in a] == [r["total_reward"] for r in b]
     with (full / "diagnostics.csv").open() as f, (broken / "diagnostics.csv").open() as g:
         assert f.read() == g.read()
+
+
+@pytest.mark.slow
+def test_run_killed_in_the_actor_phase_keeps_its_critic_phase(tmp_path, monkeypatch):
+    full = tmp_path / "full"
+    train(TINY, full)
+    calls = {"critic": 0, "actor": 0}
+    real_critic, real_actor = greedy.update_critic, greedy.update_actor
+
+    def counted_critic(*args, **kwargs):
+        calls["critic"] += 1
+        return real_critic(*args, **kwargs)
+
+    def dying_actor(*args, **kwargs):
+        calls["actor"] += 1
+        if calls["actor"] == 2:  # die in epoch 1's actor phase, its critic phase done
+            raise KeyboardInterrupt
+        return real_actor(*args, **kwargs)
+
+    monkeypatch.setattr(greedy, "update_critic", counted_critic)
+    monkeypatch.setattr(greedy, "update_actor", dying_actor)
+    broken = tmp_path / "broken"
+    with pytest.raises(KeyboardInterrupt):
+        train(TINY, broken)
+    assert calls["critic"] == 2
+    state = load_checkpoint(broken / CHECKPOINT)["state"]
+    assert state["partial_epoch"]["epoch"] == 1 and "critic_loss" in state["partial_epoch"]
+    monkeypatch.setattr(greedy, "update_actor", real_actor)
+    train(TINY, broken, resume=True)
+    assert calls["critic"] == 2  # epoch 1's critic phase was not run again
+    a, b = read_metrics(full), read_metrics(broken)
+    assert [r["total_reward"] for r in a] == [r["total_reward"] for r in b]
+    with (full / "diagnostics.csv").open() as f, (broken / "diagnostics.csv").open() as g:
+        assert f.read() == g.read()
+    log = json.loads((broken / "summary.json").read_text())["stages"]["epoch_log"]
+    assert [e["epoch"] for e in log] == [0, 1, 2]
+    assert all("critic_s" in e and "actor_s" in e for e in log[:2])
 
 
 @pytest.mark.slow

@@ -13,7 +13,8 @@ the last finished one:
                  episodes of L_TESTING_EPISODES steps feeding the replay buffer (epoch 0 measures
                  the pretrained actor alone), N_GD_UPDATE_CRITIC Adam steps on (6) with the
                  boundary samples, N_GD_UPDATE_ACTOR Adam steps on (3)-(5). A last round of test
-                 episodes measures the final actor.
+                 episodes measures the final actor. Within an epoch the run is also
+                 checkpointed after the test episodes and after the critic phase.
 
 The N test episodes of an epoch run in lockstep, so the feature network sees a batch of N frames
 per step (batched inference is several times faster on a CPU than N single frames).
@@ -129,6 +130,8 @@ class RunState:
     dataset_in_replay: int | None = None  #: dataset transitions put in the replay, if any
     best_epoch: int | None = None  #: rl_keep_best: the epoch whose tested actor is kept
     best_mean: float | None = None  #: rl_keep_best: that epoch's mean test reward
+    #: the epoch in progress once its critic phase is done: its log entry so far
+    partial_epoch: dict[str, Any] | None = None
 
     def done(self, stage: str) -> bool:
         """Whether ``stage`` (one of STAGES) has finished."""
@@ -238,8 +241,9 @@ class Run:
     def keep_or_restore(self, epoch: int, mean: float) -> bool:
         """``rl_keep_best``: keep the actor just tested if ``mean`` beats every earlier
         round's mean, else load the kept one back (learner, acting actor, Adam state).
-        Returns whether it restored. Repeating it for the same epoch (a resumed run) decides
-        the same, since only the end of the epoch is checkpointed after it."""
+        Returns whether it restored. A resumed run repeats it for an epoch only if no
+        checkpoint was taken after it (the one after the critic phase carries its decision
+        in ``RunState.partial_epoch``), so it decides the same."""
         st = self.state
         if st.best_mean is None or mean > st.best_mean:
             st.best_epoch, st.best_mean = epoch, mean
@@ -384,8 +388,9 @@ def stage_dataset_in_replay(run: Run) -> None:
 
 def run_epoch(run: Run, envs: list[gym.Env], dataset: LabelledDataset, epoch: int) -> float:
     """One epoch of Algorithm 1: test episodes (skipped if already in the buffer), critic
-    updates, actor updates (none after the last test round), diagnostics; returns the epoch's
-    mean test reward."""
+    updates (skipped if checkpointed already), actor updates (none after the last test
+    round), diagnostics; returns the epoch's mean test reward. The run is checkpointed after
+    the test episodes, after the critic phase and at the end."""
     cfg, st = run.cfg, run.state
     t0 = time.perf_counter()
     if st.tested_epoch != epoch:
@@ -405,23 +410,36 @@ def run_epoch(run: Run, envs: list[gym.Env], dataset: LabelledDataset, epoch: in
                                                "mean_abs_ref": math.nan}))
     t_test = time.perf_counter() - t0
     t0 = time.perf_counter()
-    entry: dict[str, Any] = {"epoch": epoch, "test_s": t_test, "mean_reward": float(
-        np.mean([r.total_reward for r in round_.results]))}
-    if not math.isnan(round_.il_share):
-        entry["ibrl_il_share"] = round_.il_share
-    if cfg.rl_keep_best:
-        entry["restored"] = run.keep_or_restore(epoch, entry["mean_reward"])
-        entry["kept_epoch"] = st.best_epoch
-    if epoch < cfg.epochs:  # the last round only measures the final actor
-        t1 = time.perf_counter()
-        warmup = cfg.critic_warmup_steps if epoch == 0 else 0
-        entry["critic_loss"] = update_critic(cfg, run.critic, run.acting, run.buffer,
-                                             run.critic_opt, run.gen,
-                                             cfg.n_gd_update_critic + warmup, run.proposer)
+    partial = st.partial_epoch
+    if partial is not None and partial["epoch"] == epoch:
+        # resumed after this epoch's critic phase was checkpointed: the keep-best decision
+        # and the critic steps are in the checkpoint already
+        entry: dict[str, Any] = dict(partial)
+    else:
+        entry = {"epoch": epoch, "test_s": t_test, "mean_reward": float(
+            np.mean([r.total_reward for r in round_.results]))}
+        if not math.isnan(round_.il_share):
+            entry["ibrl_il_share"] = round_.il_share
+        if cfg.rl_keep_best:
+            entry["restored"] = run.keep_or_restore(epoch, entry["mean_reward"])
+            entry["kept_epoch"] = st.best_epoch
+        if epoch < cfg.epochs:  # the last round only measures the final actor
+            t1 = time.perf_counter()
+            warmup = cfg.critic_warmup_steps if epoch == 0 else 0
+            entry["critic_loss"] = update_critic(cfg, run.critic, run.acting, run.buffer,
+                                                 run.critic_opt, run.gen,
+                                                 cfg.n_gd_update_critic + warmup, run.proposer)
+            entry["critic_s"] = time.perf_counter() - t1
+            st.partial_epoch = dict(entry)
+            run.timed("epochs", t0)
+            t0 = time.perf_counter()
+            run.checkpoint("epochs")  # a kill in the actor phase loses only that phase
+    if epoch < cfg.epochs:
         t2 = time.perf_counter()
         entry.update(update_actor(cfg, run.actor, run.critic, run.buffer, run.actor_opt,
                                   run.gen, dataset, run.acting, epoch * cfg.n_gd_update_actor))
-        entry.update(critic_s=t2 - t1, actor_s=time.perf_counter() - t2)
+        entry["actor_s"] = time.perf_counter() - t2
+    st.partial_epoch = None
     st.log.append(entry)
     row = measure_epoch(cfg, epoch, run.acting, run.critic, run.buffer, dataset, round_)
     row.update({k: entry[k] for k in diag.TRAINING_COLUMNS if k in entry})
