@@ -138,3 +138,37 @@ def test_bot_off_its_line_asks_for_no_more_than_the_tyres_can_give():
             5.0 + track.width[i] / 2)
         assert abs(steer) * math.radians(spec.steer_lock_deg) <= delta_max + 1e-3
         assert np.sign(steer) == -side  # back towards the line
+
+
+def test_drive_equals_the_substeps_written_out():
+    """``Car.drive`` is the env's control step: per substep, the axles' surface from the
+    centre-line sample's frame, ``apply_controls``, ``space.step`` (bit for bit)."""
+    track = Track.load("default")
+    i = 40
+    x0, y0, tx, ty = track.point_frame(i)
+    hw = float(track.width[i] / 2)
+    cars = []
+    for _ in range(2):
+        space = pymunk.Space()
+        car = Car(SPEC, space)
+        # off the centre line, so that the rear axle is on grass and the front is not
+        car.place(x0 - ty * (hw + 0.2), y0 + tx * (hw + 0.2), math.atan2(ty, tx) - 0.6)
+        car.body.velocity = (20.0 * tx, 20.0 * ty)
+        cars.append(car)
+    a, b = cars
+    for k in range(30):
+        steer = 0.3 * math.sin(k)
+        throttle, brake = (0.6 if k % 3 else 0.0), (0.4 if k % 5 == 0 else 0.0)
+        a.drive(steer, throttle, brake, DT, 3, x0, y0, tx, ty, hw)
+        for _ in range(3):
+            x, y = b.body.position
+            h = b.body.angle
+            _, lat_f = track.frame(i, x + SPEC.front_axle_m * math.cos(h),
+                                   y + SPEC.front_axle_m * math.sin(h))
+            _, lat_r = track.frame(i, x - SPEC.rear_axle_m * math.cos(h),
+                                   y - SPEC.rear_axle_m * math.sin(h))
+            b.apply_controls(steer, throttle, brake, abs(lat_f) > hw, abs(lat_r) > hw, DT)
+            b.space.step(DT)
+        assert tuple(a.body.position) == tuple(b.body.position)
+        assert tuple(a.body.velocity) == tuple(b.body.velocity)
+        assert a.body.angle == b.body.angle

@@ -270,3 +270,24 @@ def test_stable_baselines3_checker_and_ppo_cnn():
     model.learn(total_timesteps=128)
     action, _ = model.predict(env.reset(seed=0)[0], deterministic=True)
     assert env.action_space.contains(action)
+
+
+def test_view_equals_a_three_channel_warp_of_the_track_image():
+    import cv2
+
+    from regq_envs.racing.render import GRASS_RGB
+
+    env = RegQRacing()
+    obs, info = env.reset(seed=2)
+    view = env._view
+    assert view is not None
+    rgb = np.ascontiguousarray(view.image.image)
+    for _ in range(40):  # headings and sub-pixel offsets of a driven lap start
+        obs, *_, info = env.step(info["reference_action"] + np.float32(0.3))
+        body = env.car.body
+        expected = cv2.warpAffine(rgb, view.matrix(*body.position, body.angle), (96, 96),
+                                  flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                                  borderMode=cv2.BORDER_CONSTANT, borderValue=GRASS_RGB)
+        np.copyto(expected[view._box], view._box_rgb, where=view._box_mask)
+        expected[:, :2] = obs[:, :2]  # the speed bar is drawn over the view
+        np.testing.assert_array_equal(obs, expected)
