@@ -188,35 +188,46 @@ class SimplixBot:
         mass_rear = car.mass_kg * car.front_axle_m / car.wheelbase_m
         self._understeer_rad_per_mps2 = (mass_front / car.cornering_stiffness_front_n_per_rad
                                          - mass_rear / car.cornering_stiffness_rear_n_per_rad)
+        # the pursuit's lateral-acceleration cap (m/s^2) and the wheelbase (m), formed once
+        self._grip_accel_mps2 = self.params.pursuit_grip_factor * car.tyre_mu * GRAVITY_MPS2
+        self._wheelbase_m = car.wheelbase_m
 
     def commands(self, state: CarState) -> tuple[float, float]:
         """(steer, pedal) in [-1, 1]: steer in units of the steering range, pedal > 0 throttle."""
+        return self.commands_at(state.x_m, state.y_m, state.heading_rad, state.vx_mps,
+                                state.vy_mps, state.index)
+
+    def commands_at(self, x_m: float, y_m: float, heading_rad: float, vx_mps: float,
+                    vy_mps: float, index: int) -> tuple[float, float]:
+        """:meth:`commands` of the state given as numbers (m, rad, m/s, track index)."""
         p, track, car = self.params, self.track, self.car
-        n = track.n
-        speed = math.hypot(state.vx_mps, state.vy_mps)
-        cos_h, sin_h = math.cos(state.heading_rad), math.sin(state.heading_rad)
+        n, ds = track.n, track.ds_m
+        speed = math.hypot(vx_mps, vy_mps)
+        cos_h, sin_h = math.cos(heading_rad), math.sin(heading_rad)
         # pure pursuit from the rear axle towards a point on the line ahead
-        rear_x = state.x_m - car.rear_axle_m * cos_h
-        rear_y = state.y_m - car.rear_axle_m * sin_h
+        rear_x = x_m - car.rear_axle_m * cos_h
+        rear_y = y_m - car.rear_axle_m * sin_h
         lookahead = p.lookahead_base_m + p.lookahead_gain_s * speed
-        j = (state.index + round(lookahead / track.ds_m)) % n
+        j = (index + round(lookahead / ds)) % n
         dx, dy = self._lx[j] - rear_x, self._ly[j] - rear_y
         fwd = dx * cos_h + dy * sin_h
         left = -dx * sin_h + dy * cos_h
         dist2 = max(fwd * fwd + left * left, 1e-6)
         curvature = 2.0 * left / dist2
-        k_max = p.pursuit_grip_factor * car.tyre_mu * GRAVITY_MPS2 / max(speed * speed, 1e-6)
+        k_max = self._grip_accel_mps2 / max(speed * speed, 1e-6)
         curvature = max(-k_max, min(k_max, curvature))
         # geometry, plus the extra wheel angle an understeering car needs at lateral accel v^2 k
-        delta = math.atan(car.wheelbase_m * curvature)
+        delta = math.atan(self._wheelbase_m * curvature)
         delta += self._understeer_rad_per_mps2 * speed * speed * curvature
-        _, lateral = track.frame(state.index, state.x_m, state.y_m)
+        # lateral offset from the centre line, as Track.frame computes it
+        cx, cy, tx, ty = track.point_frame(index)
+        lateral = -(x_m - cx) * ty + (y_m - cy) * tx
         # the offset term fades with speed: at speed a small wheel angle already turns hard
         fade = min(1.0, (p.offset_fade_mps / max(speed, 1e-3)) ** 2)
-        delta -= p.offset_gain_rad_per_m * fade * (lateral - self._off[state.index])
+        delta -= p.offset_gain_rad_per_m * fade * (lateral - self._off[index])
         steer = max(-self._max_steer, min(self._max_steer, delta / self._lock_rad))
         # speed controller reading the profile a little ahead
-        k = (state.index + round((p.speed_lead_s * speed) / track.ds_m)) % n
+        k = (index + round((p.speed_lead_s * speed) / ds)) % n
         pedal = max(-1.0, min(1.0, p.pedal_gain_per_mps * (self._v[k] - speed)))
         return steer, pedal
 

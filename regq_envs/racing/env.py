@@ -333,9 +333,10 @@ class RegQRacing(gym.Env[NDArray[Any], NDArray[np.float32]]):
         if arr.shape != self.action_space.shape:
             raise ValueError(f"action must have shape {self.action_space.shape} for "
                              f"control={self.control!r}, got shape {arr.shape}")
-        if not np.isfinite(arr).all():
-            raise ValueError(f"action must be finite, got {arr.tolist()}")
-        return [min(1.0, max(-1.0, v)) for v in arr.tolist()]
+        values = arr.tolist()
+        if not all(map(math.isfinite, values)):
+            raise ValueError(f"action must be finite, got {values}")
+        return [min(1.0, max(-1.0, v)) for v in values]
 
     def _s_of(self, i: int, x: float, y: float) -> float:
         along, _ = self.track.frame(i, x, y)
@@ -375,7 +376,10 @@ class RegQRacing(gym.Env[NDArray[Any], NDArray[np.float32]]):
         return CarState(x, y, body.angle, vx, vy, self._index)
 
     def _update_reference(self) -> None:
-        steer, pedal = self.bot.commands(self.car_state())
+        body = self.car.body
+        x, y = body.position
+        vx, vy = body.velocity
+        steer, pedal = self.bot.commands_at(x, y, body.angle, vx, vy, self._index)
         self._bot_pedal = pedal
         if self.control == "steer":
             self._reference = np.array([steer], dtype=np.float32)
