@@ -152,7 +152,9 @@ def plot_fig6(csv_path: Path, png_prefix: str) -> list[str]:
             ax.fill_between(steps, mean - std, mean + std, alpha=0.2)
         ref_mean = reference_mean_return(env_id)
         if ref_mean is not None:
-            ax.axhline(ref_mean, color="black", lw=2, label="reference actor")
+            # dashed and beneath the curves: a variant that holds the reference stays visible
+            ax.axhline(ref_mean, color="black", lw=1.2, ls="--", zorder=1,
+                       label="reference actor")
         ax.set_title(env_id)
         ax.set_xlabel("environment steps")
         ax.set_ylabel("evaluation return")
