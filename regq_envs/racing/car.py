@@ -107,6 +107,8 @@ class CarSpec:
             raise ValueError(f"car {source}: brake_front_share must lie in [0, 1]")
 
 
+# the property setters themselves: ``body.force = f`` first passes through a Python-level
+# ``__setattr__`` of pymunk's typing mixin, twice per substep
 _set_force = pymunk.Body.force.fset
 _set_torque = pymunk.Body.torque.fset
 
