@@ -145,7 +145,8 @@ def test_drive_equals_the_substeps_written_out():
     centre-line sample's frame, ``apply_controls``, ``space.step`` (bit for bit)."""
     track = Track.load("default")
     i = 40
-    x0, y0, tx, ty = track.point_frame(i)
+    x0, y0 = track.xy[i]
+    tx, ty = track.tangent[i]
     hw = float(track.width[i] / 2)
     cars = []
     for _ in range(2):
@@ -159,7 +160,7 @@ def test_drive_equals_the_substeps_written_out():
     for k in range(30):
         steer = 0.3 * math.sin(k)
         throttle, brake = (0.6 if k % 3 else 0.0), (0.4 if k % 5 == 0 else 0.0)
-        a.drive(steer, throttle, brake, DT, 3, x0, y0, tx, ty, hw)
+        a.drive(steer, throttle, brake, DT, 3, track, i, hw)
         for _ in range(3):
             x, y = b.body.position
             h = b.body.angle

@@ -219,9 +219,7 @@ class SimplixBot:
         # geometry, plus the extra wheel angle an understeering car needs at lateral accel v^2 k
         delta = math.atan(self._wheelbase_m * curvature)
         delta += self._understeer_rad_per_mps2 * speed * speed * curvature
-        # lateral offset from the centre line, as Track.frame computes it
-        cx, cy, tx, ty = track.point_frame(index)
-        lateral = -(x_m - cx) * ty + (y_m - cy) * tx
+        _, lateral = track.frame(index, x_m, y_m)
         # the offset term fades with speed: at speed a small wheel angle already turns hard
         fade = min(1.0, (p.offset_fade_mps / max(speed, 1e-3)) ** 2)
         delta -= p.offset_gain_rad_per_m * fade * (lateral - self._off[index])

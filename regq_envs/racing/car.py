@@ -26,6 +26,7 @@ from pathlib import Path
 import pymunk
 
 from regq_envs.assets import resolve_asset
+from regq_envs.racing.track import Track
 
 GRAVITY_MPS2 = 9.81
 CAR_FORMAT = "regq-car/1"
@@ -167,29 +168,27 @@ class Car:
 
     # -- dynamics ----------------------------------------------------------------------------
     def drive(self, steer: float, throttle: float, brake: float, dt_s: float, substeps: int,
-              x0_m: float, y0_m: float, tx: float, ty: float, half_width_m: float) -> None:
+              track: Track, index: int, half_width_m: float) -> None:
         """Hold the controls for ``substeps`` physics steps of ``dt_s`` s each.
 
-        Before each step, an axle is on grass when its lateral offset from the centre-line
-        point ``(x0_m, y0_m)``, in the frame of the unit tangent ``(tx, ty)``, exceeds
-        ``half_width_m``; then the forces are set as :meth:`apply_controls` sets them and the
-        space steps.
+        Before each step, an axle is on grass when its lateral offset from centre-line sample
+        ``index`` of ``track`` (:meth:`Track.frame`) exceeds ``half_width_m``; then the forces
+        are set as :meth:`apply_controls` sets them and the space steps.
 
         Args:
             steer: steering input in [-1, 1] of full lock (positive = left).
             throttle: in [0, 1].
             brake: in [0, 1].
         """
-        body, space = self.body, self.space
+        body, space, frame = self.body, self.space, track.frame
         front, rear = self.spec.front_axle_m, self.spec.rear_axle_m
         cos, sin = math.cos, math.sin
         for _ in range(substeps):
             x, y = body.position
             h = body.angle
             c, s = cos(h), sin(h)
-            # lateral offsets of the axles, as Track.frame computes them
-            lat_f = -(x + front * c - x0_m) * ty + (y + front * s - y0_m) * tx
-            lat_r = -(x - rear * c - x0_m) * ty + (y - rear * s - y0_m) * tx
+            _, lat_f = frame(index, x + front * c, y + front * s)
+            _, lat_r = frame(index, x - rear * c, y - rear * s)
             self._set_forces(h, c, s, steer, throttle, brake, abs(lat_f) > half_width_m,
                              abs(lat_r) > half_width_m, dt_s)
             space.step(dt_s)

@@ -270,9 +270,8 @@ class RegQRacing(gym.Env[NDArray[Any], NDArray[np.float32]]):
         steer_lock_fraction = steer * self.steer_range
 
         car, track, body = self.car, self.track, self.car.body
-        x0, y0, tx, ty = track.point_frame(self._index)
         car.drive(steer_lock_fraction, throttle, brake, self._dt_sub, self.physics_substeps,
-                  x0, y0, tx, ty, self._halfw[self._index])
+                  track, self._index, self._halfw[self._index])
         self._time_s += CONTROL_DT_S
 
         x, y = body.position

@@ -354,11 +354,6 @@ class Track:
         tx, ty = self._tx[i], self._ty[i]
         return dx * tx + dy * ty, -dx * ty + dy * tx
 
-    def point_frame(self, i: int) -> tuple[float, float, float, float]:
-        """Sample ``i``'s position (m, m) and unit tangent: ``(x, y, tx, ty)``, the numbers
-        :meth:`frame` measures offsets with."""
-        return self._x[i], self._y[i], self._tx[i], self._ty[i]
-
     def heading_rad(self, i: int) -> float:
         """Direction of travel at sample ``i`` (counter-clockwise from +x), radians."""
         return math.atan2(self._ty[i], self._tx[i])

@@ -354,7 +354,6 @@ class RegQRacingVectorEnv(VectorEnv):
         self.action_space = batch_space(first.action_space, num_envs)
         self._closed = False
         self._spin_s = float(worker_spin_s)
-        self._conns: list[Connection] = []
         self._procs: list[mp.process.BaseProcess] = []
         self._waiters: list[_Waiter] = []
         layout = (num_envs, self.single_observation_space.shape,
@@ -374,7 +373,6 @@ class RegQRacingVectorEnv(VectorEnv):
                 same_step, self._spin_s))
             proc.start()
             child.close()
-            self._conns.append(parent)
             self._waiters.append(_Waiter(parent, self._spin_s))
             self._procs.append(proc)
 
@@ -419,7 +417,7 @@ class RegQRacingVectorEnv(VectorEnv):
             bad = sorted({int(i) for i in np.argwhere(~np.isfinite(checked))[:, 0]})
             raise ValueError(f"actions must be finite; cars {bad} got {checked[bad].tolist()}")
         slots.actions[:] = checked
-        self._send([("step",)] * len(self._conns))
+        self._send([("step",)] * len(self._waiters))
         parts = self._gather("step", lambda: self._cars.step(self._own))
         infos = stack_columns(concat_columns(parts, self._sizes))
         return (slots.obs.copy(), slots.rewards.copy(), slots.terms.copy(), slots.truncs.copy(),
@@ -427,9 +425,9 @@ class RegQRacingVectorEnv(VectorEnv):
 
     def _send(self, messages: list[tuple[Any, ...]]) -> None:
         """One message to each worker (a dead worker's is dropped: :meth:`_gather` names it)."""
-        for conn, msg in zip(self._conns, messages, strict=True):
+        for waiter, msg in zip(self._waiters, messages, strict=True):
             with contextlib.suppress(BrokenPipeError, OSError):
-                conn.send(msg)
+                waiter.conn.send(msg)
 
     def _gather(self, what: str, own: Callable[[], dict[str, list[Any]]]
                 ) -> list[dict[str, list[Any]]]:
@@ -468,9 +466,9 @@ class RegQRacingVectorEnv(VectorEnv):
             return
         self._closed = True
         self._cars.close()
-        for conn in self._conns:
+        for waiter in self._waiters:
             with contextlib.suppress(BrokenPipeError, OSError):
-                conn.send(("close",))
+                waiter.conn.send(("close",))
         for proc in self._procs:
             proc.join(timeout=5)
         if self._shm is not None:
