@@ -278,10 +278,10 @@ def main() -> None:
     fig6 = HERE / "mujoco_fig6.csv"
     print("## MuJoCo (Fig. 6)\n")
     print(mujoco_table(fig6) if fig6.exists() else f"({fig6} missing)")
-    for at in (100_000, 270_000):  # the earlier horizon; the paper's Hopper discussion
-        if fig6.exists():
-            print(f"\n## MuJoCo (Fig. 6), the same trials at {at:,} env steps\n")
-            print(mujoco_table(fig6, plot=False, up_to=at))
+    for at in (100_000, 270_000) if fig6.exists() else ():
+        # the earlier horizon; the paper's Hopper discussion
+        print(f"\n## MuJoCo (Fig. 6), the same trials at {at:,} env steps\n")
+        print(mujoco_table(fig6, plot=False, up_to=at))
     earlier = HERE / "mujoco_fig6_100k.csv"
     if earlier.exists():
         print("\n## MuJoCo (Fig. 6), the earlier 100k-step run (mujoco_fig6_100k.csv)\n")
