@@ -24,6 +24,7 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 
 import pymunk
+from pymunk._chipmunk_cffi import lib as _chipmunk
 
 from regq_envs.assets import resolve_asset
 from regq_envs.racing.track import Track
@@ -108,10 +109,17 @@ class CarSpec:
             raise ValueError(f"car {source}: brake_front_share must lie in [0, 1]")
 
 
-# the property setters themselves: ``body.force = f`` first passes through a Python-level
-# ``__setattr__`` of pymunk's typing mixin, twice per substep
-_set_force = pymunk.Body.force.fset
-_set_torque = pymunk.Body.torque.fset
+# The Chipmunk functions behind pymunk's Body properties and Space.step, called on the
+# body's and the space's C handles. ``body.position`` wraps the same call and builds a Vec2d;
+# ``space.step`` adds bookkeeping for collision callbacks and for shapes added or removed
+# during a step, and the env uses neither (pymunk is pinned to 7.x, where these names hold).
+_get_position = _chipmunk.cpBodyGetPosition
+_get_velocity = _chipmunk.cpBodyGetVelocity
+_get_angle = _chipmunk.cpBodyGetAngle
+_get_angular_velocity = _chipmunk.cpBodyGetAngularVelocity
+_set_force = _chipmunk.cpBodySetForce
+_set_torque = _chipmunk.cpBodySetTorque
+_space_step = _chipmunk.cpSpaceStep
 
 
 class Car:
@@ -148,6 +156,19 @@ class Car:
         self.shape.friction = 0.6
         self.shape.elasticity = 0.1
         space.add(self.body, self.shape)
+        self._cp_body = self.body._body  # the C handles the substep loop works on
+        self._cp_space = space._space
+
+    def __getstate__(self) -> dict[str, object]:
+        # the C handles do not pickle; pymunk pickles the body and the space themselves
+        state = self.__dict__.copy()
+        del state["_cp_body"], state["_cp_space"]
+        return state
+
+    def __setstate__(self, state: dict[str, object]) -> None:
+        self.__dict__.update(state)
+        self._cp_body = self.body._body
+        self._cp_space = self.space._space
 
     # -- state -------------------------------------------------------------------------------
     def place(self, x_m: float, y_m: float, heading_rad: float) -> None:
@@ -166,6 +187,14 @@ class Car:
         vx, vy = self.body.velocity
         return math.hypot(vx, vy)
 
+    def pose(self) -> tuple[float, float, float, float, float]:
+        """``(x_m, y_m, heading_rad, vx_mps, vy_mps)``: the body's position, angle and
+        velocity, read in one go."""
+        cp = self._cp_body
+        p = _get_position(cp)
+        v = _get_velocity(cp)
+        return p.x, p.y, _get_angle(cp), v.x, v.y
+
     # -- dynamics ----------------------------------------------------------------------------
     def drive(self, steer: float, throttle: float, brake: float, dt_s: float, substeps: int,
               track: Track, index: int, half_width_m: float) -> None:
@@ -180,18 +209,19 @@ class Car:
             throttle: in [0, 1].
             brake: in [0, 1].
         """
-        body, space, frame = self.body, self.space, track.frame
+        cp, cp_space, frame = self._cp_body, self._cp_space, track.frame
         front, rear = self.spec.front_axle_m, self.spec.rear_axle_m
         cos, sin = math.cos, math.sin
         for _ in range(substeps):
-            x, y = body.position
-            h = body.angle
+            p = _get_position(cp)
+            x, y = p.x, p.y
+            h = _get_angle(cp)
             c, s = cos(h), sin(h)
             _, lat_f = frame(index, x + front * c, y + front * s)
             _, lat_r = frame(index, x - rear * c, y - rear * s)
             self._set_forces(h, c, s, steer, throttle, brake, abs(lat_f) > half_width_m,
                              abs(lat_r) > half_width_m, dt_s)
-            space.step(dt_s)
+            _space_step(cp_space, dt_s)
 
     def apply_controls(
         self,
@@ -220,17 +250,18 @@ class Car:
                     dt_s: float) -> None:
         """:meth:`apply_controls` given the body's angle ``theta`` (rad) and its cosine and
         sine."""
-        body = self.body
-        vx, vy = body.velocity
-        omega = body.angular_velocity
+        cp = self._cp_body
+        v = _get_velocity(cp)
+        vx, vy = v.x, v.y
+        omega = _get_angular_velocity(cp)
         axle = self._axle_force
         ffx, ffy, ftq = axle(self._front, theta + steer * self._steer_lock_rad, cos_t, sin_t,
                              vx, vy, omega, throttle, brake, front_on_grass, dt_s)
         rfx, rfy, rtq = axle(self._rear, theta, cos_t, sin_t, vx, vy, omega, throttle, brake,
                              rear_on_grass, dt_s)
         fx_res, fy_res = self._resistance(vx, vy, front_on_grass or rear_on_grass, dt_s)
-        _set_force(body, (0.0 + ffx + rfx - fx_res, 0.0 + ffy + rfy - fy_res))
-        _set_torque(body, 0.0 + ftq + rtq)
+        _set_force(cp, (0.0 + ffx + rfx - fx_res, 0.0 + ffy + rfy - fy_res))
+        _set_torque(cp, 0.0 + ftq + rtq)
 
     def _axle_force(self, axle: tuple[float, float, float, float, float, float, bool],
                     wheel_angle: float, cos_t: float, sin_t: float, vx: float, vy: float,

@@ -190,6 +190,9 @@ class RegQRacing(gym.Env[NDArray[Any], NDArray[np.float32]]):
         self._curv = self.track.curvature.tolist()
         self._halfw = (self.track.width / 2).tolist()
         self._escape = (self.track.width / 2 + self.track.wall_margin_m + 3.0).tolist()
+        #: the car's (x, y, heading, vx, vy) as of the last change (Car.pose), which the
+        #: reference, observation and info read instead of asking the body again
+        self._pose = self.car.pose()
         self._reset_episode_state()
 
     # -- construction ------------------------------------------------------------------------
@@ -247,6 +250,7 @@ class RegQRacing(gym.Env[NDArray[Any], NDArray[np.float32]]):
         heading_err = float(self.np_random.uniform(-0.02, 0.02))
         x, y = self.track.xy[0] + self.track.normal[0] * lateral
         self.car.place(float(x), float(y), self.track.heading_rad(0) + heading_err)
+        self._pose = self.car.pose()
         self._index = self.track.nearest_index(float(x), float(y))
         self._last_s = self._s_of(self._index, float(x), float(y))
         self._dist_m = 0.0
@@ -269,12 +273,13 @@ class RegQRacing(gym.Env[NDArray[Any], NDArray[np.float32]]):
         brake = -pedal if pedal < 0.0 else 0.0
         steer_lock_fraction = steer * self.steer_range
 
-        car, track, body = self.car, self.track, self.car.body
+        car, track = self.car, self.track
         car.drive(steer_lock_fraction, throttle, brake, self._dt_sub, self.physics_substeps,
                   track, self._index, self._halfw[self._index])
         self._time_s += CONTROL_DT_S
 
-        x, y = body.position
+        self._pose = pose = car.pose()
+        x, y = pose[0], pose[1]
         recovered = False
         if not (math.isfinite(x) and math.isfinite(y)):
             recovered = True
@@ -283,7 +288,7 @@ class RegQRacing(gym.Env[NDArray[Any], NDArray[np.float32]]):
             _, lateral = track.frame(self._index, x, y)
             if abs(lateral) > self._escape[self._index]:
                 recovered = True  # through a wall: never let the car leave the world
-        speed = car.speed_mps
+        speed = math.hypot(pose[3], pose[4])
         if not recovered:
             self._advance_progress(x, y)
             if len(self._speeds) == self._stuck_len:
@@ -358,6 +363,7 @@ class RegQRacing(gym.Env[NDArray[Any], NDArray[np.float32]]):
         i = self.track.nearest_index(x, y) if math.isfinite(x) and math.isfinite(y) else self._index
         cx, cy = self.track.xy[i]
         self.car.place(float(cx), float(cy), self.track.heading_rad(i))
+        self._pose = self.car.pose()
         self._index = i
         s = self._s_of(i, float(cx), float(cy))
         length = self.track.length_m
@@ -375,10 +381,8 @@ class RegQRacing(gym.Env[NDArray[Any], NDArray[np.float32]]):
         return CarState(x, y, body.angle, vx, vy, self._index)
 
     def _update_reference(self) -> None:
-        body = self.car.body
-        x, y = body.position
-        vx, vy = body.velocity
-        steer, pedal = self.bot.commands_at(x, y, body.angle, vx, vy, self._index)
+        x, y, h, vx, vy = self._pose
+        steer, pedal = self.bot.commands_at(x, y, h, vx, vy, self._index)
         self._bot_pedal = pedal
         if self.control == "steer":
             self._reference = np.array([steer], dtype=np.float32)
@@ -402,32 +406,29 @@ class RegQRacing(gym.Env[NDArray[Any], NDArray[np.float32]]):
     def _frame(self, out: NDArray[np.uint8] | None = None) -> NDArray[np.uint8]:
         """The pixel view with the speed bar, written into ``out`` (C-contiguous, the
         observation's shape) or else into the renderer's reused buffer; returns it."""
-        body = self.car.body
-        x, y = body.position
+        x, y, h, vx, vy = self._pose
         assert self._view is not None
-        obs = self._view.render(x, y, body.angle, out)
-        speed_px = min(obs.shape[0], int(self.car.speed_mps / 80.0 * obs.shape[0]))
+        obs = self._view.render(x, y, h, out)
+        speed_px = min(obs.shape[0], int(math.hypot(vx, vy) / 80.0 * obs.shape[0]))
         obs[:, :2] = 0
         if speed_px:
             obs[obs.shape[0] - speed_px:, :2] = 255
         return obs
 
     def _state_vector(self) -> NDArray[np.float32]:
-        body, track, i = self.car.body, self.track, self._index
-        x, y = body.position
-        vx, vy = body.velocity
-        h = body.angle
+        track, i = self.track, self._index
+        x, y, h, vx, vy = self._pose
         _, lateral = track.frame(i, x, y)
         heading_err = (h - track.heading_rad(i) + math.pi) % (2 * math.pi) - math.pi
         v_lat = -vx * math.sin(h) + vy * math.cos(h)
         n = track.n
         ahead = [self._curv[(i + k) % n] * 50.0 for k in self._state_lookahead]
-        vec = np.array([self.car.speed_mps / 50.0, lateral / self._halfw[i], heading_err,
-                        body.angular_velocity, v_lat, *ahead], dtype=np.float32)
+        vec = np.array([math.hypot(vx, vy) / 50.0, lateral / self._halfw[i], heading_err,
+                        self.car.body.angular_velocity, v_lat, *ahead], dtype=np.float32)
         return np.clip(vec, -self._state_high, self._state_high)
 
     def _info(self, speed: float, recovered: bool) -> dict[str, Any]:
-        x, y = self.car.body.position
+        x, y = self._pose[0], self._pose[1]
         _, lateral = self.track.frame(self._index, x, y)
         length = self.track.length_m
         progress = min(max(self._dist_m / length - self._lap, 0.0), 1.0)

@@ -95,31 +95,51 @@ def info_columns(per_env: list[dict[str, Any]]) -> dict[str, list[Any]]:
     return {k: [info.get(k, _MISSING) for info in per_env] for k in keys}
 
 
-def concat_columns(parts: list[dict[str, list[Any]]], sizes: list[int]) -> dict[str, list[Any]]:
-    """The columns of consecutive groups of cars (``sizes`` cars each) as one."""
+Column = list[Any] | NDArray[Any]  #: one info key's values, car by car
+
+
+def pack_columns(columns: dict[str, list[Any]]) -> dict[str, Column]:
+    """``columns`` with every list of equal-shape, equal-dtype arrays (``reference_action``)
+    stacked into one ``(n, ...)`` array: one array pickles several times faster than n small
+    ones, and groups of packed columns concatenate in one call."""
+    out: dict[str, Column] = {}
+    for key, col in columns.items():
+        packed = _typed(col) if key != "final_obs" and type(col[0]) is np.ndarray else None
+        out[key] = col if packed is None else packed
+    return out
+
+
+def concat_columns(parts: list[dict[str, Column]], sizes: list[int]) -> dict[str, Column]:
+    """The columns of consecutive groups of cars (``sizes`` cars each) as one: packed arrays
+    that every group has are concatenated, anything else joined as a list."""
     if len(parts) == 1:
         return parts[0]
-    first = parts[0].keys()
-    if all(part.keys() == first for part in parts):  # the usual case: one list per key
-        return {k: list(itertools.chain.from_iterable(part[k] for part in parts))
-                for k in first}
     keys = dict.fromkeys(k for part in parts for k in part)
-    out: dict[str, list[Any]] = {}
+    out: dict[str, Column] = {}
     for k in keys:
         cols = [part.get(k) for part in parts]
+        if all(isinstance(c, np.ndarray) for c in cols):
+            arrays: list[NDArray[Any]] = cols  # type: ignore[assignment]
+            if len({(a.shape[1:], a.dtype) for a in arrays}) == 1:
+                out[k] = np.concatenate(arrays)
+                continue
         out[k] = list(itertools.chain.from_iterable(
             [_MISSING] * m if c is None else c for c, m in zip(cols, sizes, strict=True)))
     return out
 
 
-def stack_columns(columns: dict[str, list[Any]]) -> dict[str, Any]:
-    """Info columns as one vector info dict: the keys, ``_key`` masks, dtypes and nesting of
-    Gymnasium's ``VectorEnv._add_info`` applied car by car."""
+def stack_columns(columns: dict[str, Column]) -> dict[str, Any]:
+    """Info columns (lists, or arrays from :func:`pack_columns`) as one vector info dict: the
+    keys, ``_key`` masks, dtypes and nesting of Gymnasium's ``VectorEnv._add_info`` applied car
+    by car."""
     out: dict[str, Any] = {}
     all_present: NDArray[np.bool_] | None = None
     for key, col in columns.items():
         n = len(col)
-        typed = None if key == "final_obs" else _typed(col)
+        if isinstance(col, np.ndarray):
+            typed: NDArray[Any] | None = col
+        else:
+            typed = None if key == "final_obs" else _typed(col)
         if typed is not None:
             if all_present is None:
                 all_present = np.ones(n, dtype=np.bool_)
@@ -199,7 +219,7 @@ class _Cars:
         self.autoreset = np.zeros(n, dtype=bool)
 
     def reset(self, seeds: list[int | None], options: dict[str, Any] | None,
-              slots: _Slots) -> dict[str, list[Any]]:
+              slots: _Slots) -> dict[str, Column]:
         """Reset every car into ``slots.obs``; their infos as :func:`info_columns`."""
         infos = []
         for i, (env, seed) in enumerate(zip(self.envs, seeds, strict=True)):
@@ -207,9 +227,9 @@ class _Cars:
             infos.append(info)
         self.elapsed[:] = 0
         self.autoreset[:] = False
-        return info_columns(infos)
+        return pack_columns(info_columns(infos))
 
-    def step(self, slots: _Slots) -> dict[str, list[Any]]:
+    def step(self, slots: _Slots) -> dict[str, Column]:
         """Step every car with ``slots.actions``, writing ``slots``' observations, rewards,
         terminations and truncations; returns the cars' infos as :func:`info_columns`
         (same-step mode: an ended episode's ``final_obs`` and ``final_info`` beside the reset's
@@ -239,7 +259,7 @@ class _Cars:
                     info = {**info, **final}
             infos.append(info)
         self.autoreset = (terms | truncs) & (not self.same_step)
-        return info_columns(infos)
+        return pack_columns(info_columns(infos))
 
     def close(self) -> None:
         for env in self.envs:
@@ -429,8 +449,8 @@ class RegQRacingVectorEnv(VectorEnv):
             with contextlib.suppress(BrokenPipeError, OSError):
                 waiter.conn.send(msg)
 
-    def _gather(self, what: str, own: Callable[[], dict[str, list[Any]]]
-                ) -> list[dict[str, list[Any]]]:
+    def _gather(self, what: str, own: Callable[[], dict[str, Column]]
+                ) -> list[dict[str, Column]]:
         """Run this process's group with ``own``, then read every worker's reply, all of them
         even after a failure (so that none is left over for the next call); the groups' info
         columns in car order, or the first failure raised (a worker's with a note naming it
