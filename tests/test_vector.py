@@ -11,6 +11,7 @@ from regq_envs.racing.vector import (
     _Slots,
     concat_columns,
     info_columns,
+    pack_columns,
     stack_columns,
 )
 
@@ -181,6 +182,25 @@ def test_batched_infos_match_gymnasiums_add_info():
         parts = [info_columns(per_env[:cut]), info_columns(per_env[cut:])]
         _assert_same_infos(stack_columns(concat_columns(parts, [cut, len(per_env) - cut])),
                            expected)
+    # what the groups send: equal-shape arrays packed into one (n, ...) array, alone, beside
+    # an unpacked group (a car lacking the key) and after the whole stack
+    packed = pack_columns(info_columns(per_env))
+    assert isinstance(packed["ref"], np.ndarray) and packed["ref"].shape == (4, 1)
+    assert isinstance(packed["final_obs"], list)  # never packed: Gymnasium keeps it as objects
+    _assert_same_infos(stack_columns(packed), expected)
+    for cut in (1, 2, 3):
+        sizes = [cut, len(per_env) - cut]
+        parts = [pack_columns(info_columns(per_env[:cut])),
+                 pack_columns(info_columns(per_env[cut:]))]
+        _assert_same_infos(stack_columns(concat_columns(parts, sizes)), expected)
+        mixed = [parts[0], info_columns(per_env[cut:])]
+        _assert_same_infos(stack_columns(concat_columns(mixed, sizes)), expected)
+    partial = [dict(info) for info in per_env]
+    del partial[1]["ref"]
+    parts = [pack_columns(info_columns(partial[:1])), pack_columns(info_columns(partial[1:]))]
+    assert isinstance(parts[0]["ref"], np.ndarray) and isinstance(parts[1]["ref"], list)
+    _assert_same_infos(stack_columns(concat_columns(parts, [1, 3])),
+                       _gymnasium_infos(partial))
 
 
 def test_forked_workers_start_after_the_parent_used_its_thread_pools():
