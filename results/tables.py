@@ -4,7 +4,7 @@
 
 Inputs (all in results/): ``mujoco_fig6.csv`` (Fig. 6; ``mujoco_fig6_100k.csv``, the earlier
 100k-step run, is tabled beside it), every ``racing_*_seed*/`` and
-``racing_paper_preset/seed_*/`` run folder (``metrics.csv`` + ``config.json``, copied from
+``racing_paper_preset/*/`` run folder (``metrics.csv`` + ``config.json``, copied from
 ``runs/``) and the diagnostic runs in
 ``racing_probes/`` (the same files; each folder's ``config.json`` is its whole command), the
 ablation's and the peers' trial folders (``racing_ablation/``, ``racing_peers/``: the layout
@@ -289,7 +289,7 @@ def main() -> None:
     for run in sorted(HERE.glob("racing_*_seed*")):
         print(f"\n## Racing, {run.name}\n")
         print(racing_table(run))
-    for run in sorted(HERE.glob("racing_paper_preset/seed_*")):
+    for run in sorted(p.parent for p in HERE.glob("racing_paper_preset/*/metrics.csv")):
         print(f"\n## Racing, the paper preset (Table I), {run.name}\n")
         print(racing_table(run))
     defaults = sorted(HERE.glob("racing_cpu_alpha100_seed*"))

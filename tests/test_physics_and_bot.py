@@ -142,7 +142,8 @@ def test_bot_off_its_line_asks_for_no_more_than_the_tyres_can_give():
 
 def test_drive_equals_the_substeps_written_out():
     """``Car.drive`` is the env's control step: per substep, the axles' surface from the
-    centre-line sample's frame, ``apply_controls``, ``space.step`` (bit for bit)."""
+    centre-line sample's frame, ``apply_controls``, ``space.step`` (bit for bit; ``drive``
+    calls Chipmunk directly, the written-out loop goes through pymunk's properties)."""
     track = Track.load("default")
     i = 40
     x0, y0 = track.xy[i]
@@ -173,3 +174,4 @@ def test_drive_equals_the_substeps_written_out():
         assert tuple(a.body.position) == tuple(b.body.position)
         assert tuple(a.body.velocity) == tuple(b.body.velocity)
         assert a.body.angle == b.body.angle
+        assert a.pose() == (*b.body.position, b.body.angle, *b.body.velocity)
