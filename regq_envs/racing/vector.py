@@ -51,6 +51,7 @@ class _Missing:
 
 
 _MISSING = _Missing()
+_STEP = pickle.dumps(("step",), protocol=pickle.HIGHEST_PROTOCOL)  #: the step command, pickled once
 
 
 def _empty(first: Any, n: int) -> NDArray[Any]:
@@ -114,18 +115,32 @@ def concat_columns(parts: list[dict[str, Column]], sizes: list[int]) -> dict[str
     that every group has are concatenated, anything else joined as a list."""
     if len(parts) == 1:
         return parts[0]
-    keys = dict.fromkeys(k for part in parts for k in part)
-    out: dict[str, Column] = {}
-    for k in keys:
+    first = parts[0].keys()
+    if all(part.keys() == first for part in parts):  # the usual case: every key everywhere
+        out: dict[str, Column] = {}
+        for k in first:
+            cols = [part[k] for part in parts]
+            packed = _concat_packed(cols)
+            out[k] = list(itertools.chain.from_iterable(cols)) if packed is None else packed
+        return out
+    out = {}
+    for k in dict.fromkeys(k for part in parts for k in part):
         cols = [part.get(k) for part in parts]
-        if all(isinstance(c, np.ndarray) for c in cols):
-            arrays: list[NDArray[Any]] = cols  # type: ignore[assignment]
-            if len({(a.shape[1:], a.dtype) for a in arrays}) == 1:
-                out[k] = np.concatenate(arrays)
-                continue
-        out[k] = list(itertools.chain.from_iterable(
+        packed = _concat_packed(cols)
+        out[k] = packed if packed is not None else list(itertools.chain.from_iterable(
             [_MISSING] * m if c is None else c for c, m in zip(cols, sizes, strict=True)))
     return out
+
+
+def _concat_packed(cols: list[Column | None]) -> NDArray[Any] | None:
+    """One array of the groups' packed arrays of a key if every group packed it alike."""
+    first = cols[0]
+    if type(first) is not np.ndarray:
+        return None
+    for c in cols:
+        if type(c) is not np.ndarray or c.shape[1:] != first.shape[1:] or c.dtype != first.dtype:
+            return None
+    return np.concatenate(cols)  # type: ignore[arg-type]
 
 
 def stack_columns(columns: dict[str, Column]) -> dict[str, Any]:
@@ -437,17 +452,21 @@ class RegQRacingVectorEnv(VectorEnv):
             bad = sorted({int(i) for i in np.argwhere(~np.isfinite(checked))[:, 0]})
             raise ValueError(f"actions must be finite; cars {bad} got {checked[bad].tolist()}")
         slots.actions[:] = checked
-        self._send([("step",)] * len(self._waiters))
+        self._send([_STEP] * len(self._waiters))
         parts = self._gather("step", lambda: self._cars.step(self._own))
         infos = stack_columns(concat_columns(parts, self._sizes))
         return (slots.obs.copy(), slots.rewards.copy(), slots.terms.copy(), slots.truncs.copy(),
                 infos)
 
-    def _send(self, messages: list[tuple[Any, ...]]) -> None:
-        """One message to each worker (a dead worker's is dropped: :meth:`_gather` names it)."""
+    def _send(self, messages: list[tuple[Any, ...] | bytes]) -> None:
+        """One message to each worker, a tuple or one already pickled (a dead worker's is
+        dropped: :meth:`_gather` names it)."""
         for waiter, msg in zip(self._waiters, messages, strict=True):
             with contextlib.suppress(BrokenPipeError, OSError):
-                waiter.conn.send(msg)
+                if isinstance(msg, bytes):
+                    waiter.conn.send_bytes(msg)
+                else:
+                    waiter.conn.send(msg)
 
     def _gather(self, what: str, own: Callable[[], dict[str, Column]]
                 ) -> list[dict[str, Column]]:
