@@ -281,18 +281,27 @@ class Car:
         f_max = f_max_grass if grass else f_max_tarmac
 
         # lateral: linear in slip angle, capped by the one-substep damping limit
-        f_lat = -math.atan2(v_lat, max(abs(v_long), 1.0)) * stiffness
+        # (comparisons in place of min/max: each picks the operand the builtin picks)
+        speed_long = abs(v_long)
+        f_lat = -math.atan2(v_lat, 1.0 if speed_long < 1.0 else speed_long) * stiffness
         f_lat_cap = axle_mass * abs(v_lat) / dt_s
-        f_lat = max(-f_lat_cap, min(f_lat_cap, f_lat))
+        if not f_lat < f_lat_cap:  # min(f_lat_cap, f_lat)
+            f_lat = f_lat_cap
+        if not f_lat > -f_lat_cap:  # max(-f_lat_cap, f_lat)
+            f_lat = -f_lat_cap
 
         # longitudinal: drive (rear), brakes (both), capped so braking never reverses
         f_long = 0.0
         if driven and throttle > 0.0:
             s = self.spec
-            f_long += throttle * min(s.engine_power_w / max(v_long, 1.0), s.max_drive_force_n)
+            f_drive = s.engine_power_w / (1.0 if v_long < 1.0 else v_long)
+            f_long += throttle * (s.max_drive_force_n if s.max_drive_force_n < f_drive
+                                  else f_drive)
         if brake > 0.0 and v_long != 0.0:
             f_brake = brake * brake_share * self.spec.max_brake_force_n
-            f_brake = min(f_brake, axle_mass * abs(v_long) / dt_s)
+            f_brake_cap = axle_mass * speed_long / dt_s
+            if f_brake_cap < f_brake:
+                f_brake = f_brake_cap
             f_long -= math.copysign(f_brake, v_long)
 
         # friction circle; the drive force only gets the grip the tyre does not need
@@ -300,7 +309,9 @@ class Car:
         if abs(f_lat) > f_max:
             f_lat = math.copysign(f_max, f_lat)
         if f_long > 0.0:
-            f_long = min(f_long, math.sqrt(f_max * f_max - f_lat * f_lat))
+            f_grip = math.sqrt(f_max * f_max - f_lat * f_lat)
+            if f_grip < f_long:
+                f_long = f_grip
         else:
             f_norm = math.hypot(f_long, f_lat)
             if f_norm > f_max:
