@@ -6,14 +6,8 @@ import pytest
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
 import regq_envs  # noqa: F401
-from regq_envs.racing.vector import (
-    RegQRacingVectorEnv,
-    _Slots,
-    concat_columns,
-    info_columns,
-    pack_columns,
-    stack_columns,
-)
+from regq_envs.racing.infos import concat_columns, info_columns, pack_columns, stack_columns
+from regq_envs.racing.vector import RegQRacingVectorEnv, _Slots
 
 KW = {"obs_size": 48}
 
