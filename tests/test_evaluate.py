@@ -109,6 +109,28 @@ def test_the_sweeps_shared_pretrained_actor_of_the_same_seed_is_found(tiny_run, 
     assert pretrained_checkpoint(trial, cfg.replace(seed=1)) is None  # another seed's
 
 
+def test_a_trial_reuses_its_seeds_pretrained_evaluation_only_where_it_matches(tiny_run,
+                                                                              tmp_path):
+    trial, shared = tmp_path / "seed0" / "regq", tmp_path / "seed0" / "pretrained"
+    for folder in (trial, shared):
+        folder.mkdir(parents=True)
+    shutil.copy(tiny_run / CHECKPOINT, trial / CHECKPOINT)
+    for name in (CHECKPOINT, PRETRAINED):  # a pretraining-only run: both are its actor
+        shutil.copy(tiny_run / PRETRAINED, shared / name)
+    driven = evaluate_run(trial, EPISODES, steps=STEPS, reps=REPS)  # no shared file yet
+    assert driven["notes"] == []
+    pre = evaluate_run(shared, EPISODES, steps=STEPS, reps=REPS)
+    assert pre["notes"] == ["the final actor is the pretrained actor: driven once"]
+    assert pre["returns"]["pretrained"] == pre["returns"]["actor"] == driven["returns"][
+        "pretrained"]
+    reused = evaluate_run(trial, EPISODES, steps=STEPS, reps=REPS)
+    assert "the actor records of" in reused["notes"][0]
+    assert {k: reused[k] for k in ("returns", "recoveries", "laps", "stats")} == {
+        k: driven[k] for k in ("returns", "recoveries", "laps", "stats")}
+    other = evaluate_run(trial, EPISODES, steps=STEPS - 2, reps=REPS)  # other steps: driven
+    assert other["notes"] == []
+
+
 def _evaluation(seed, actor, pre, bot):
     return {"run": f"runs/seed{seed}", "seed": seed, "method": "regq", "reference": "bot",
             "control": "steer", "track": "default", "steps": 10,

@@ -34,6 +34,7 @@ exactly, and with 1 and 2 torch threads, whose difference is the floor (``noise_
 
 from __future__ import annotations
 
+import json
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -297,6 +298,40 @@ def drive_reference(cfg: RacingConfig, episodes: Sequence[EvalEpisode], steps: i
             pool.close()
 
 
+def _same_weights(a: RunActor, b: RunActor) -> bool:
+    """Whether ``a`` and ``b`` act alike: the same feature net, actor and proposer rule."""
+    if (a.chooser is None) != (b.chooser is None):
+        return False
+    sa, sb = a.net.state_dict() | a.actor.state_dict(), b.net.state_dict() | b.actor.state_dict()
+    return sa.keys() == sb.keys() and all(torch.equal(sa[k], sb[k]) for k in sa)
+
+
+def _cached_actor_records(path: Path, cfg: RacingConfig, eval_set: Sequence[EvalEpisode],
+                          steps: int, track: str | None,
+                          threads: int) -> list[EpisodeRecord] | None:
+    """The ``actor`` records of the evaluation file ``path`` (a seed's shared pretrained
+    actor, evaluated before its trials), or ``None`` unless it drove the same episodes on the
+    same env (id, reference, control, track), steps and torch threads: the same actor there
+    gives the same returns bit for bit, so it need not drive again."""
+    if not path.exists():
+        return None
+    ev = json.loads(path.read_text())
+    if ev.get("format") != EVALUATION_FORMAT or ev["returns"].get("actor") is None:
+        return None
+    want = {"env_id": getattr(cfg, "env_id", None),
+            "reference": str(getattr(cfg, "reference", "bot")),
+            "control": str(getattr(cfg, "control", "steer")), "track": str(track or cfg.track),
+            "steps": steps, "torch_threads": threads}
+    if any(ev.get(k) != v for k, v in want.items()) or ev["set"]["seeds"] != [
+            e.seed for e in eval_set] or ev["set"]["start_progress"] != [
+            e.options["start_progress"] for e in eval_set]:
+        return None
+    return [EpisodeRecord(seed=s, total_reward=r, steps=steps, laps=laps, recoveries=rec)
+            for s, r, laps, rec in zip(ev["set"]["seeds"], ev["returns"]["actor"],
+                                       ev["laps"]["actor"], ev["recoveries"]["actor"],
+                                       strict=True)]
+
+
 def _returns(records: Sequence[EpisodeRecord]) -> list[float]:
     return [float(r.total_reward) for r in records]
 
@@ -377,7 +412,19 @@ def evaluate_run(run: Path, episodes: int = EVALUATION_EPISODES, seed: int = EVA
         else:
             # on the run's env (the pretrained checkpoint's config differs in the RL stage)
             pretrained = replace(load_actor(pre_path), cfg=cfg)
-            records["pretrained"] = drive_actor(pretrained, eval_set, steps, track, pool=pool)
+            shared = pre_path.parent / out_name
+            cached = None if pre_path.parent == run else _cached_actor_records(
+                shared, cfg, eval_set, steps, track, threads or cfg.torch_threads)
+            if _same_weights(pretrained, final):
+                records["pretrained"] = records["actor"]
+                notes.append("the final actor is the pretrained actor: driven once")
+            elif cached is not None:
+                records["pretrained"] = cached
+                notes.append(f"pretrained: the actor records of {shared} (same set, env, "
+                             "steps and threads)")
+            else:
+                records["pretrained"] = drive_actor(pretrained, eval_set, steps, track,
+                                                    pool=pool)
         records["bot"] = pool.bot(cfg, eval_set, steps, track)
         records["reference"] = (records["bot"] if reference == "bot" else
                                 drive_reference(cfg, eval_set, steps, track, reference, pool))
@@ -394,7 +441,7 @@ def evaluate_run(run: Path, episodes: int = EVALUATION_EPISODES, seed: int = EVA
         "alpha": cfg.alpha, "preset": cfg.preset, "reference": reference,
         "control": str(getattr(cfg, "control", "steer")), "stage": final.stage,
         "epoch": final.epoch, "samples": final.epoch * per_round,
-        "track": str(track or cfg.track), "steps": steps,
+        "env_id": getattr(cfg, "env_id", None), "track": str(track or cfg.track), "steps": steps,
         "torch_threads": threads or cfg.torch_threads,
         "set": {"episodes": episodes, "seed": seed, "seeds": [e.seed for e in eval_set],
                 "start_progress": [e.options["start_progress"] for e in eval_set]},
