@@ -25,7 +25,8 @@ from pathlib import Path
 import torch
 from torch import Tensor, nn
 
-__all__ = ["PRECISIONS", "compute", "cpu_has_bf16", "resolve", "set_precision"]
+__all__ = ["PRECISIONS", "compute", "cpu_has_bf16", "cpu_model", "resolve", "resolve_device",
+           "set_precision"]
 
 #: The names a config may give.
 PRECISIONS = ("fp32", "bf16", "auto")
@@ -42,6 +43,21 @@ def cpu_has_bf16() -> bool:
     except OSError:
         pass
     return False
+
+
+@cache
+def cpu_model() -> str:
+    """The CPU's model name from ``/proc/cpuinfo`` (``platform.processor()`` elsewhere), to
+    say which machine produced a result."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    import platform
+
+    return platform.processor() or "unknown"
 
 
 def resolve(name: str, device: torch.device | str = "cpu") -> str:
@@ -73,3 +89,10 @@ def compute(module: nn.Module, like: Tensor) -> Iterator[None]:
         return
     with torch.autocast(device_type=like.device.type, dtype=torch.bfloat16):
         yield
+
+
+def resolve_device(name: str) -> torch.device:
+    """``"auto"``: CUDA when available, else the CPU; otherwise the named torch device."""
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    return torch.device(name)

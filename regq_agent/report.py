@@ -191,8 +191,8 @@ def _racing_videos(report: RunReport, tests: Sequence[Any], video_steps: int | N
     each from its recorded seed, into ``report/best.mp4`` and ``report/worst.mp4``."""
     import torch
 
+    from regq_agent.racing.actors import SiameseActorPolicy, load_policy
     from regq_agent.racing.data import make_env
-    from regq_agent.racing.evaluate import SiameseActorPolicy, load_policy
     from regq_envs.rollout import run_episode
     from regq_envs.video import VideoWriter
 

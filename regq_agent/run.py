@@ -23,9 +23,11 @@ meaning); ``--preset`` picks the starting values.
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from regq_agent.cli import Parser, UsageError, run_command
 from regq_agent.racing.config_cli import build_parser, config_from_args
@@ -75,38 +77,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     return run_command(_main, argv)
 
 
-def _main(argv: Sequence[str] | None = None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
-    if not argv or argv[0] not in (*COMMANDS, "-h", "--help"):
-        argv = ["racing", *argv]
-    if argv[0] == "mujoco":
-        from regq_agent.mujoco.commands import main as mujoco_main
-
-        return mujoco_main(argv[1:])
-    if argv[0] == "sweep":
-        from regq_agent.experiments.sweep import main as sweep_main
-
-        return sweep_main(argv[1:])
-    if argv[0] == "peers":
-        from regq_agent.experiments.compare import main as peers_main
-
-        return peers_main(argv[1:])
-    if argv[0] == "matrix":
-        from regq_agent.experiments.matrix import main as matrix_main
-
-        return matrix_main(argv[1:])
-    if argv[0] == "sac":
-        from regq_agent.racing.sac import main as sac_main
-
-        return sac_main(argv[1:])
-
-    parser = Parser(prog="python -m regq_agent.run",
-                                     description=__doc__.splitlines()[0],
-                                     formatter_class=argparse.RawDescriptionHelpFormatter,
-                                     epilog=__doc__.split("\n\n", 1)[1])
-    sub = parser.add_subparsers(dest="command", required=True)
-    racing_parser(sub.add_parser("racing", help="Algorithm 1 on RegQRacing-v0",
-                                 formatter_class=argparse.RawDescriptionHelpFormatter))
+def _add_evaluate_parser(sub: Any) -> None:
+    """The ``evaluate`` command's arguments."""
     ev = sub.add_parser("evaluate", help="a run's actors, paired on the fixed evaluation set "
                         "(mean, IQM and 95%% CIs; evaluation.json)")
     ev.add_argument("--run", type=Path, nargs="+", required=True,
@@ -127,6 +99,33 @@ def _main(argv: Sequence[str] | None = None) -> int:
     ev.add_argument("--noise-floor", action="store_true",
                     help="instead: the pretrained actor (else the final one) twice with 1 "
                          "thread and once with 2 (noise_floor.json)")
+
+
+#: The commands whose own module parses their arguments (its ``main(argv)``).
+DELEGATES = {
+    "mujoco": "regq_agent.mujoco.commands",
+    "sweep": "regq_agent.experiments.sweep",
+    "peers": "regq_agent.experiments.compare",
+    "matrix": "regq_agent.experiments.matrix",
+    "sac": "regq_agent.racing.sac",
+}
+
+
+def _main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] not in (*COMMANDS, "-h", "--help"):
+        argv = ["racing", *argv]
+    if argv[0] in DELEGATES:  # commands with parsers of their own
+        return importlib.import_module(DELEGATES[argv[0]]).main(argv[1:])
+
+    parser = Parser(prog="python -m regq_agent.run",
+                                     description=__doc__.splitlines()[0],
+                                     formatter_class=argparse.RawDescriptionHelpFormatter,
+                                     epilog=__doc__.split("\n\n", 1)[1])
+    sub = parser.add_subparsers(dest="command", required=True)
+    racing_parser(sub.add_parser("racing", help="Algorithm 1 on RegQRacing-v0",
+                                 formatter_class=argparse.RawDescriptionHelpFormatter))
+    _add_evaluate_parser(sub)
     rep = sub.add_parser("report", help="write RUN/report.html for a racing or MuJoCo run folder")
     rep.add_argument("run", type=Path, help="a run folder (finished or still running)")
     rep.add_argument("--no-video", action="store_true",

@@ -56,14 +56,20 @@ def _holder(fd: int) -> int | None:
 
 
 @contextlib.contextmanager
-def hold_run(folder: Path | str) -> Iterator[Path]:
+def hold_run(folder: Path | str, wait: bool = False) -> Iterator[Path]:
     """Hold ``folder``'s lock for the ``with`` block (the folder is made if missing).
+
+    Args:
+        folder: the folder to lock.
+        wait: block until the holder lets go instead of refusing (a shared stage that
+            several trials need, such as a seed's pretraining in the benchmark matrix).
 
     Yields:
         the lock file's path.
 
     Raises:
-        RunFolderBusy: another process (or another ``hold_run`` of this one) holds it.
+        RunFolderBusy: another process (or another ``hold_run`` of this one) holds it, and
+            ``wait`` is false.
     """
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
@@ -74,7 +80,7 @@ def hold_run(folder: Path | str) -> Iterator[Path]:
     fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
     try:
         try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            fcntl.flock(fd, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
         except BlockingIOError:
             raise RunFolderBusy(folder, _holder(fd)) from None
         # written in place, not through an atomic rename: the lock is on this inode

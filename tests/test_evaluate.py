@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import csv
 import json
 import shutil
 
@@ -176,11 +177,11 @@ def test_evaluate_command_prints_mean_iqm_and_ci(tiny_run, capsys):
 def test_evaluate_over_two_runs_drives_the_bot_once(tiny_run, tmp_path, monkeypatch):
     other = tmp_path / "copy"
     shutil.copytree(tiny_run, other)
-    import regq_agent.racing.evaluate as ev
+    import regq_agent.racing.actors as ac
 
     calls = []
-    real = ev.drive_reference
-    monkeypatch.setattr(ev, "drive_reference", lambda *a, **k: calls.append(a) or real(*a, **k))
+    real = ac.drive_reference
+    monkeypatch.setattr(ac, "drive_reference", lambda *a, **k: calls.append(a) or real(*a, **k))
     out = evaluate([tiny_run, other], 2, steps=5, reps=REPS)
     assert len(calls) == 1
     assert out["stats"]["gain_vs_pretrained"]["runs"] == 2
@@ -199,3 +200,42 @@ def test_bad_evaluate_flags_are_one_line_and_exit_2(argv, needle, tmp_path, caps
     assert main(["evaluate", "--run", str(tmp_path), *argv]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("regq: error: ") and needle in err and "\n" not in err
+
+
+def test_the_wrong_way_tally_counts_falling_progress_but_not_a_recoverys_own_step():
+    from regq_agent.experiments.wrong_way import _Tally
+
+    tally = _Tally(1)
+    steps = [  # (lap, progress, recovered, wrong_way, cause, reward)
+        (0, 0.10, False, False, None, 5.0),
+        (0, 0.09, False, True, None, 2.0),    # backwards: counted, 2 of the return
+        (0, 0.08, False, True, None, 3.0),    # backwards again
+        (0, 0.05, True, False, "wrong_way", 0.0),  # the recovery moves it: not counted
+        (0, 0.06, False, False, None, 4.0),
+        (1, 0.00, False, False, None, 6.0),   # a new lap: lap + progress still rises
+    ]
+    for t, (lap, prog, rec, ww, cause, r) in enumerate(steps):
+        tally(t, None, None, np.array([r], dtype=np.float32),
+              [{"lap": lap, "progress": prog, "recovered": rec, "wrong_way": ww,
+                "recovery_cause": cause}])
+    assert tally.backward.tolist() == [2] and tally.backward_reward.tolist() == [5.0]
+    assert tally.wrong_way.tolist() == [2] and tally.wrong_way_recoveries.tolist() == [1]
+
+
+def test_the_wrong_way_command_drives_v0_and_v1_on_the_same_episodes(tiny_run, tmp_path):
+    from regq_agent.experiments import wrong_way
+
+    table = tmp_path / "ww.csv"
+    assert wrong_way.main(["--run", str(tiny_run), "--tracks", "default", "--seeds", "0", "1",
+                           "--steps", "12", "--threads", "1", "--table", str(table)]) == 0
+    with open(table) as f:
+        rows = list(csv.DictReader(f))
+    assert [(r["env_id"], r["seed"]) for r in rows] == [
+        ("RegQRacing-v0", "0"), ("RegQRacing-v0", "1"), ("RegQRacing-v1", "0"),
+        ("RegQRacing-v1", "1")]
+    for v0, v1 in zip(rows[:2], rows[2:], strict=True):
+        # the ids differ only where the car drives the wrong way, and the bot never does
+        assert v0["reference_return"] == v1["reference_return"]
+        if v0["wrong_way_steps"] == v1["wrong_way_steps"] == "0":
+            assert v0["return"] == v1["return"]
+    assert wrong_way.main(["--run", str(tmp_path), "--table", str(table)]) == 2

@@ -1,10 +1,13 @@
 """The benchmark matrix: trials per reference, evaluations per track, tables with CIs."""
 
 import csv
+import json
+import shutil
 
 import pytest
 
 from regq_agent.experiments import matrix as mx
+from regq_agent.racing import evaluate
 from regq_agent.run import main
 from tests.conftest import TINY
 
@@ -23,7 +26,8 @@ def test_a_tiny_matrix_runs_evaluates_copies_and_tabulates_then_skips_what_is_do
         tmp_path, monkeypatch):
     base = TINY.replace(epochs=1)
     out, results = tmp_path / "runs", tmp_path / "results" / "bench"
-    rows = mx.matrix(base, ["novice"], "steer_pedals", ["dagger", "regq"], [0], out, results,
+    rows = mx.matrix(base, ["novice"], "steer_pedals", ["pretrained", "dagger", "regq"], [0],
+                     out, results,
                      tracks=(), episodes=2, eval_steps=15, reps=50)
     cell = results / "novice-steer_pedals" / "seed0"
     for trial in ("pretrained", "peer_dagger", "peer_regq"):
@@ -45,8 +49,34 @@ def test_a_tiny_matrix_runs_evaluates_copies_and_tabulates_then_skips_what_is_do
     def refuse(*args, **kwargs):
         raise AssertionError("a finished trial or evaluation ran again")
 
-    monkeypatch.setattr("regq_agent.racing.evaluate.evaluate_run", refuse)
-    monkeypatch.setattr("regq_agent.racing.greedy.train", refuse)
-    again = mx.matrix(base, ["novice"], "steer_pedals", ["dagger", "regq"], [0], out, results,
+    with monkeypatch.context() as m:
+        m.setattr("regq_agent.racing.evaluate.evaluate_run", refuse)
+        m.setattr("regq_agent.racing.greedy.train", refuse)
+        again = mx.matrix(base, ["novice"], "steer_pedals", ["dagger", "regq"], [0], out,
+                          results, tracks=(), episodes=2, eval_steps=15, reps=50)
+        assert [r["pct_bot"] for r in again] == [r["pct_bot"] for r in rows]
+        # nor on a new machine: the committed small files are enough, with no run folders
+        shutil.rmtree(out)
+        mx.matrix(base, ["novice"], "steer_pedals", ["dagger", "regq"], [0], out, results,
+                  tracks=(), episodes=2, eval_steps=15, reps=50)
+        assert not (out / "novice-steer_pedals" / "seed0" / "pretrained").exists()
+
+    # one trial lost: the seed's pretraining is made again, bit for bit, so its committed
+    # evaluation is reused (the pretrained actor is not driven again), and only regq trains
+    before = (cell / "pretrained" / "evaluation_default.json").read_text()
+    shutil.rmtree(cell / "peer_regq")
+    driven: list[str | None] = []
+    real = evaluate.evaluate_run
+
+    def counting(run, *args, **kwargs):
+        driven.append(kwargs.get("method"))
+        return real(run, *args, **kwargs)
+
+    monkeypatch.setattr("regq_agent.racing.evaluate.evaluate_run", counting)
+    third = mx.matrix(base, ["novice"], "steer_pedals", ["dagger", "regq"], [0], out, results,
                       tracks=(), episodes=2, eval_steps=15, reps=50)
-    assert [r["pct_bot"] for r in again] == [r["pct_bot"] for r in rows]
+    assert driven == ["regq"]
+    assert (cell / "pretrained" / "evaluation_default.json").read_text() == before
+    new = json.loads((cell / "peer_regq" / "evaluation_default.json").read_text())
+    assert new["pretrained_sha256"] == json.loads(before)["actor_sha256"]
+    assert [r["pct_bot"] for r in third] == [r["pct_bot"] for r in rows]

@@ -325,7 +325,7 @@ def test_a_two_epoch_pedals_run_works_for_every_method(tmp_path, method):
     assert len(curves) == (cfg.epochs + 1) * 2 * 4 * len(CURVE_ACTIONS)
     assert (out / "critic_q.png").stat().st_size > 0
     assert load_checkpoint(out / "checkpoint.pt")["buffer"]["action_dim"] == 2
-    from regq_agent.racing.evaluate import load_policy
+    from regq_agent.racing.actors import load_policy
 
     _, _, actor, _ = load_policy(out)
     assert actor.action_dim == 2

@@ -6,24 +6,32 @@
     python -m regq_agent.run matrix ... --ray auto      # each trial a task on a Ray cluster
 
 For each reference ``R`` the trials run in ``<out>/<R>-<control>/`` with the peer comparison's
-layout and runner (:mod:`regq_agent.experiments.compare`): per seed, the shared stages
-(bot baseline, dataset, features, pretraining) once into ``seed<S>/pretrained``, then one
-trial per method into ``seed<S>/peer_<method>``, each starting from that pretrained actor, on
-``RegQRacing-v1`` with the reference's labels. Finished trials are skipped, unfinished ones
-resume from their checkpoints.
+layout (:mod:`regq_agent.experiments.compare`), on ``RegQRacing-v1`` with the reference's
+labels. Each (method, seed) is one job of the sweep runner (:func:`run_matrix_trial`), which
+does, in order:
 
-Then every trial's final actor and every seed's pretrained actor (the ``pretrained`` rows)
-drive the fixed evaluation set (:mod:`regq_agent.racing.evaluate`: K episodes with starts
-spread along the lap, beside the reference and the default bot on the same episodes) on the
-training track and on each held-out track, into ``evaluation_<track>.json``; an evaluation
-already written is not driven again.
+1. the seed's shared stages (bot baseline, dataset, features, pretraining) into
+   ``seed<S>/pretrained`` unless they are done, under a lock the seed's other jobs wait on, and
+   that pretrained actor's evaluation (the ``pretrained`` rows);
+2. the method's epochs from it into ``seed<S>/peer_<method>`` (resumable);
+3. the final actor on the fixed evaluation set (:mod:`regq_agent.racing.evaluate`: K episodes
+   with starts spread along the lap, beside the reference, the default bot and the pretrained
+   actor on the same episodes) on the training track and each held-out track, into
+   ``evaluation_<track>.json``;
+4. its small files (config, metrics, summary, diagnostics, evaluations; no checkpoint) into
+   ``<results>/<R>-<control>/seed<S>/<trial>/``, ready to commit while the rest run.
 
-Each finished trial's small files (config, metrics, summary, diagnostics, evaluations; no
-checkpoint) are copied to ``<results>/<R>-<control>/seed<S>/<trial>/`` so they can be
-committed as they finish, and the tables are rebuilt from every evaluation under
-``<results>`` (:mod:`regq_agent.experiments.benchmark`): ``<results>.csv`` (one row per run
-and track) and ``<results>_summary.csv`` (IQM over seeds and episodes with stratified-bootstrap
-95% CIs, gains paired per episode against the pretrained actor and against DAgger). A plot per
+A job whose small files are already in ``<results>`` is skipped without pretraining, so a
+committed trial is never run again, even on a new machine with no ``<out>``. Where a seed's
+pretraining is made again (its checkpoint lost with a machine), its committed evaluations are
+reused only if the new weights are bit-identical to the ones that drove them
+(``actor_sha256``); otherwise it is driven again and its rows replaced, while each trial's own
+evaluation keeps the pretrained returns it was paired with (``pretrained_sha256``).
+
+The tables are rebuilt from every evaluation under ``<results>``
+(:mod:`regq_agent.experiments.benchmark`): ``<results>.csv`` (one row per run and track) and
+``<results>_summary.csv`` (IQM over seeds and episodes with stratified-bootstrap 95% CIs, gains
+paired per episode against the pretrained actor and against DAgger). A plot per
 reference, ``<results>_<R>-<control>.png``, shows % of the default bot against samples from
 the trials' test rounds (Algorithm 1's own test episodes): the IQM over seeds x episodes with
 its CI band, one line per method, and the reference's level as a line.
@@ -31,6 +39,7 @@ its CI band, one line per method, and the reference's level as a line.
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 from collections.abc import Sequence
@@ -39,6 +48,7 @@ from typing import Any
 
 import numpy as np
 
+from regq_agent.checkpoint import CHECKPOINT
 from regq_agent.cli import Parser, UsageError
 from regq_agent.experiments import compare
 from regq_agent.experiments import sweep as sw
@@ -52,10 +62,13 @@ from regq_agent.experiments.trials import run_trials
 from regq_agent.racing.config import CONTROLS, REFERENCES, RacingConfig
 from regq_agent.racing.config_cli import add_config_arguments, config_from_args
 from regq_agent.racing.presets import PRESETS
+from regq_agent.runlock import hold_run
 from regq_agent.stats import BOOTSTRAP_REPS, interval_estimate
+from regq_envs.atomic import write_json
 from regq_envs.racing.evaluation import EVALUATION_EPISODES, EVALUATION_SEED
 
-__all__ = ["SMALL_FILES", "cell_dir", "evaluate_trial", "matrix", "plot_reference", "tables"]
+__all__ = ["SMALL_FILES", "cell_dir", "evaluate_trial", "matrix", "plot_reference",
+           "run_matrix_trial", "tables", "trial_done"]
 
 #: The benchmark's env: wrong-way driving is recovered and earns nothing.
 ENV_ID = "RegQRacing-v1"
@@ -65,6 +78,9 @@ DEFAULT_METHODS = ("dagger", "regq", "regq_critic", "td3bc", "qfilter", "ibrl")
 SMALL_FILES = ("config.json", "metrics.csv", "summary.json", "diagnostics.csv", "done.json",
                "fig3.png")
 PRETRAINED = "pretrained"
+#: What ``--methods`` takes: the comparison's methods and variants, and ``pretrained`` (each
+#: seed's shared stages and their evaluation alone, which every other job also runs first).
+METHOD_CHOICES = (PRETRAINED, *compare.CHOICES)
 
 
 def cell_dir(out: Path, reference: str, control: str) -> Path:
@@ -101,41 +117,119 @@ def _copy_small_files(run: Path, dest: Path) -> None:
             shutil.copy2(path, dest / path.name)
 
 
+def _evaluated(dest: Path, tracks: Sequence[str]) -> bool:
+    return all((dest / f"evaluation_{Path(t).stem}.json").exists() for t in tracks)
+
+
+def trial_done(dest: Path, tracks: Sequence[str], epochs: int | None) -> bool:
+    """Whether the committed small files ``dest`` hold a finished trial: every track's
+    evaluation and (for a method's trial, ``epochs`` given) a summary with its epochs tested."""
+    if not _evaluated(dest, tracks):
+        return False
+    if epochs is None:
+        return True
+    summary = dest / "summary.json"
+    return summary.exists() and json.loads(summary.read_text()).get(
+        "epochs_tested", 0) >= epochs + 1
+
+
+def _restore_evaluations(dest: Path, run: Path) -> None:
+    """Copy the committed evaluations in ``dest`` back into the re-made run folder ``run``
+    where they were driven by the same actor (:func:`actor_fingerprint`), so that neither
+    it nor its seed's trials drive it again; an evaluation of other weights (pretraining
+    re-made on another kind of CPU) is left to be driven anew."""
+    from regq_agent.racing.actors import actor_fingerprint, load_actor
+
+    todo = [p for p in sorted(dest.glob("evaluation_*.json")) if not (run / p.name).exists()]
+    if not todo:
+        return
+    sha = actor_fingerprint(load_actor(run / CHECKPOINT))
+    for path in todo:
+        if json.loads(path.read_text()).get("actor_sha256") == sha:
+            shutil.copy2(path, run / path.name)
+
+
+def _pretrained_stage(cfg: RacingConfig, cell: Path, tracks: tuple[str, ...], episodes: int,
+                      eval_seed: int, eval_steps: int | None, dest_cell: Path) -> None:
+    """Step 1 of :func:`run_matrix_trial`: the seed's pretraining (unless done), under a lock
+    the seed's other jobs wait on, its evaluation on every track and its small files."""
+    pre = sw.pretrained_dir(cell, cfg.seed)
+    pre_dest = dest_cell / f"seed{cfg.seed}" / PRETRAINED
+    with hold_run(cell / f"seed{cfg.seed}", wait=True):  # one pretraining per seed
+        sw.run_pretrained(cfg, cell)
+        _restore_evaluations(pre_dest, pre)
+        evaluate_trial(str(pre), tracks, episodes, eval_seed, eval_steps, PRETRAINED,
+                       cfg.torch_threads)
+        _copy_small_files(pre, pre_dest)
+
+
+def run_matrix_trial(cfg: RacingConfig, cell: Path, method: str, tracks: tuple[str, ...],
+                     episodes: int, eval_seed: int, eval_steps: int | None,
+                     dest_cell: Path) -> str:
+    """One (method, seed) cell of the matrix, start to end, for ``cfg.seed``; returns its run
+    folder. Skipped when ``dest_cell`` already holds its small files (a committed trial).
+    ``method`` ``"pretrained"`` is step 1 alone.
+
+    1. The seed's shared stages into ``cell/seed<S>/pretrained`` unless done, under a lock
+       that other trials of the seed wait on, then its evaluation on every track and its
+       small files into ``dest_cell/seed<S>/pretrained``.
+    2. The method's epochs from that actor into ``cell/seed<S>/peer_<method>`` (resumable).
+    3. Its evaluation on every track (the pretrained actor's records reused), and its small
+       files into ``dest_cell/seed<S>/peer_<method>``.
+    """
+    seed = cfg.seed
+    pre, pre_dest = sw.pretrained_dir(cell, seed), dest_cell / f"seed{seed}" / PRETRAINED
+    if method == PRETRAINED:
+        if not trial_done(pre_dest, tracks, None):
+            _pretrained_stage(cfg, cell, tracks, episodes, eval_seed, eval_steps, dest_cell)
+        return str(pre)
+    mcfg = compare.method_config(cfg, method, seed)
+    name = compare.trial_name(mcfg, method)
+    run, dest = sw.trial_dir(cell, name, seed), dest_cell / f"seed{seed}" / name
+    if trial_done(dest, tracks, mcfg.epochs):
+        return str(run)
+    _pretrained_stage(cfg, cell, tracks, episodes, eval_seed, eval_steps, dest_cell)
+    compare.run_peer(mcfg, cell, method)
+    evaluate_trial(str(run), tracks, episodes, eval_seed, eval_steps, method,
+                   cfg.torch_threads)
+    _copy_small_files(run, dest)
+    return str(run)
+
+
 def matrix(base: RacingConfig, references: Sequence[str], control: str,
            methods: Sequence[str], seeds: Sequence[int], out: Path, results: Path,
            workers: int = 1, ray_address: str | None = None,
            tracks: Sequence[str] = compare.HELD_OUT, episodes: int = EVALUATION_EPISODES,
            eval_seed: int = EVALUATION_SEED, eval_steps: int | None = None,
            reps: int = BOOTSTRAP_REPS) -> list[dict[str, Any]]:
-    """Run every (reference, method, seed) trial, evaluate it, copy its small files to
-    ``results`` and rebuild the tables; returns the summary rows."""
-    unknown = sorted(set(methods) - set(compare.CHOICES))
+    """Run, evaluate and copy every (reference, method, seed) trial, one job each
+    (:func:`run_matrix_trial`), then rebuild the tables; returns the summary rows.
+
+    The jobs go reference by reference, method by method and, within a method, seed by seed,
+    so that parallel workers pretrain different seeds and a row's first method (DAgger, the
+    comparison's partner) lands first. Each job copies its small files to ``results`` as it
+    ends, so finished trials can be committed while the rest run.
+    """
+    unknown = sorted(set(methods) - set(METHOD_CHOICES))
     if unknown:
-        raise UsageError(f"unknown methods {unknown}; known: {', '.join(compare.CHOICES)}")
+        raise UsageError(f"unknown methods {unknown}; known: {', '.join(METHOD_CHOICES)}")
     bad = sorted(set(references) - set(REFERENCES))
     if bad:
         raise UsageError(f"unknown references {bad}; known: {', '.join(REFERENCES)}")
     if control not in CONTROLS:
         raise UsageError(f"control must be one of {', '.join(CONTROLS)}, got {control!r}")
     all_tracks = (base.track, *[t for t in tracks if t != base.track])
+    jobs: list[tuple[Any, ...]] = []
     for reference in references:
         cfg = base.replace(reference=reference, control=control, env_id=ENV_ID)
         cell = cell_dir(out, reference, control)
-        compare.peers(cfg, methods, seeds, cell, workers, ray_address,
-                      table=cell / "racing_peers.csv", tracks=())
-        jobs: list[tuple[Any, ...]] = []
-        for s in seeds:
-            jobs.append((str(sw.pretrained_dir(cell, s)), all_tracks, episodes, eval_seed,
-                         eval_steps, PRETRAINED, cfg.torch_threads))
-            for m in methods:
-                run = sw.trial_dir(cell, compare.trial_name(cfg, m), s)
-                jobs.append((str(run), all_tracks, episodes, eval_seed, eval_steps, m,
-                             cfg.torch_threads))
-        runs = run_trials(evaluate_trial, jobs, workers, ray_address,
-                          threads_per_trial=cfg.torch_threads, desc="evaluations")
-        for run in map(Path, runs):
-            _copy_small_files(run, cell_dir(results, reference, control) / run.parent.name
-                              / run.name)
+        cell.mkdir(parents=True, exist_ok=True)
+        write_json(cell / "peers.json", {"methods": list(methods), "seeds": list(seeds),
+                                         "tracks": list(tracks), "base": cfg.to_dict()})
+        jobs += [(cfg.replace(seed=s), cell, m, all_tracks, episodes, eval_seed, eval_steps,
+                  cell_dir(results, reference, control)) for m in methods for s in seeds]
+    run_trials(run_matrix_trial, jobs, workers, ray_address,
+               threads_per_trial=base.torch_threads, desc="matrix trials")
     return tables(results, reps)
 
 
@@ -165,8 +259,6 @@ def plot_reference(cell: Path, path: Path, reps: int = BOOTSTRAP_REPS) -> Path |
     """% of the default bot against samples for one reference's trials under ``cell``
     (``seed<S>/peer_<method>/metrics.csv``): the IQM over seeds x test episodes with its 95%
     CI band per method, and the reference's own level on the evaluation set as a line."""
-    import json
-
     from regq_agent.experiments.plots import _save, plt
 
     curves: dict[str, dict[int, list[list[float]]]] = {}
@@ -218,7 +310,8 @@ def main(argv: list[str] | None = None) -> int:
                         choices=REFERENCES)
     parser.add_argument("--control", default="steer_pedals", choices=CONTROLS)
     parser.add_argument("--methods", nargs="+", default=list(DEFAULT_METHODS),
-                        choices=compare.CHOICES)
+                        choices=METHOD_CHOICES,
+                        help="'pretrained' alone: only each seed's pretraining and its rows")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--preset", choices=sorted(PRESETS), default="cpu")
     parser.add_argument("--out", type=Path, default=Path("runs/matrix"),

@@ -25,9 +25,9 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
+from regq_agent.racing.actors import load_policy
 from regq_agent.racing.config import RacingConfig
 from regq_agent.racing.data import make_env, run_test_episodes
-from regq_agent.racing.evaluate import load_policy
 from regq_agent.racing.greedy import CHECKPOINT, PRETRAINED
 from regq_agent.racing.results import read_metrics
 from regq_envs.atomic import write_csv

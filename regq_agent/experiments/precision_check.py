@@ -19,8 +19,8 @@ import numpy as np
 import torch
 
 from regq_agent.precision import set_precision
+from regq_agent.racing.actors import load_policy
 from regq_agent.racing.data import make_env, run_test_episodes
-from regq_agent.racing.evaluate import load_policy
 from regq_agent.racing.greedy import CHECKPOINT, PRETRAINED
 from regq_agent.racing.results import read_metrics
 from regq_envs.atomic import write_csv

@@ -36,23 +36,30 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 import torch
 from numpy.typing import NDArray
 
-from regq_agent.checkpoint import CHECKPOINT, PRETRAINED, load_checkpoint
+from regq_agent.checkpoint import CHECKPOINT
 from regq_agent.cli import UsageError
-from regq_agent.networks import Actor
-from regq_agent.precision import set_precision
-from regq_agent.racing.config import RacingConfig, from_dict, to_dict
-from regq_agent.racing.data import LockstepActor, ProposalChooser, make_env
-from regq_agent.racing.features import FeatureNet
-from regq_agent.racing.updates import make_critic
+from regq_agent.precision import cpu_model
+from regq_agent.racing.actors import (
+    EnvPool,
+    RunActor,
+    SiameseActorPolicy,
+    actor_fingerprint,
+    drive_actor,
+    drive_reference,
+    load_actor,
+    load_policy,
+    pretrained_checkpoint,
+    same_weights,
+)
+from regq_agent.racing.config import RacingConfig
 from regq_agent.stats import BOOTSTRAP_REPS, interval_estimate, over_episodes, paired_gain, pct_of
 from regq_envs.atomic import write_json
 from regq_envs.racing.evaluation import (
@@ -61,15 +68,16 @@ from regq_envs.racing.evaluation import (
     EvalEpisode,
     evaluation_set,
 )
-from regq_envs.rollout import EpisodeRecord, run_lockstep
-from regq_envs.video import VideoWriter
+from regq_envs.rollout import EpisodeRecord
 
+# the actors and their drivers live in regq_agent.racing.actors; they are named here too
 __all__ = [
     "EVALUATION_FILE",
     "NOISE_FLOOR_FILE",
     "EnvPool",
     "RunActor",
     "SiameseActorPolicy",
+    "actor_fingerprint",
     "drive_actor",
     "drive_reference",
     "evaluate",
@@ -88,231 +96,14 @@ EVALUATION_FORMAT = 1
 ACTORS = ("actor", "pretrained", "reference", "bot")
 
 
-@dataclass(frozen=True)
-class RunActor:
-    """A trained actor of a run with its frozen feature net, ready to drive."""
-
-    cfg: RacingConfig  #: the run's config
-    net: FeatureNet  #: frozen features of a frame
-    actor: Actor  #: the siamese actor
-    chooser: ProposalChooser | None  #: method ``ibrl``: the proposer rule it acts through
-    stage: str  #: the checkpoint's stage, ``"pretrain"`` or ``"epochs"``
-    epoch: int  #: the test round the actor drives (0: the pretrained actor)
-    source: Path  #: the checkpoint file
-
-
-def load_actor(path: Path) -> RunActor:
-    """The actor of a run's checkpoint file ``path``: the acting actor its last test round
-    drove (the learner when it has none) and, for method ``ibrl``, its proposer rule.
-
-    Raises:
-        UsageError: the checkpoint has no trained actor yet (before actor pretraining).
-    """
-    ck = load_checkpoint(path)
-    cfg = from_dict(ck["config"])
-    state = ck["state"]
-    if state["stage"] not in ("pretrain", "epochs"):
-        raise UsageError(f"{path} has no trained actor yet (stage {state['stage']!r})")
-    net = FeatureNet(cfg.action_dim, input_size=cfg.feature_input_size,
-                     feature_dim=cfg.feature_dim)
-    net.load_state_dict(ck["featnet"])
-    net.freeze()
-    acting = ck.get("acting_actor") or ck["actor"]
-    d = cfg.action_dim
-    actor = Actor(cfg.feature_dim, d, cfg.actor_hidden)
-    actor.load_state_dict(acting)
-    actor.eval()
-    modules: list[torch.nn.Module] = [net, actor]
-    chooser = None
-    if ck.get("proposer") is not None:
-        critic = make_critic(cfg, d)  # the run's own critic: one, or its recipe's ensemble
-        critic.load_state_dict(ck["critic"])
-        proposer = Actor(cfg.feature_dim, d, cfg.actor_hidden)
-        proposer.load_state_dict(ck["proposer"])
-        for m in (critic, proposer):
-            m.eval().requires_grad_(False)
-        modules += [critic, proposer]
-        chooser = ProposalChooser(critic, proposer)
-    for module in modules:
-        set_precision(module, cfg.precision)  # evaluated as it was trained
-    # epoch e's round drives the actor updated by epochs 0 .. e-1; the last round has none
-    epoch = 0 if state["stage"] == "pretrain" else min(int(state["epoch"]), cfg.epochs)
-    return RunActor(cfg, net, actor, chooser, state["stage"], epoch, Path(path))
-
-
-def load_policy(run: Path, checkpoint: str = CHECKPOINT
-                ) -> tuple[RacingConfig, FeatureNet, Actor, str]:
-    """The frozen feature net and actor of a run's checkpoint file (default its latest), and
-    its stage."""
-    a = load_actor(Path(run) / checkpoint)
-    return a.cfg, a.net, a.actor, a.stage
-
-
-def pretrained_checkpoint(run: Path, cfg: RacingConfig) -> Path | None:
-    """The checkpoint of ``run``'s pretrained actor, or ``None`` where none is kept.
-
-    Looked for in the run folder (``pretrained.pt``, written right after actor pretraining)
-    and then in the sweep's layout, ``<out>/seed<S>/pretrained/`` beside ``<out>/seed<S>/<run>``
-    (the shared pretrained actor an ``--init-from`` trial started from), which must be of the
-    run's seed.
-    """
-    run = Path(run)
-    own = run / PRETRAINED
-    if own.exists():
-        return own
-    shared = run.parent / "pretrained"
-    if shared.resolve() == run.resolve():
-        return None
-    for name in (PRETRAINED, CHECKPOINT):
-        path = shared / name
-        if path.exists():
-            ck = load_checkpoint(path)
-            if ck["state"]["stage"] == "pretrain" and ck["config"].get("seed") == cfg.seed:
-                return path
-    return None
-
-
-class SiameseActorPolicy:
-    """A run's actor as a :mod:`regq_envs.rollout` policy: frozen features of the current and
-    the previous frame (the current one again at an episode's start) -> the action ``(d,)``
-    (steering, or [steer, pedal])."""
-
-    def __init__(self, net: FeatureNet, actor: Actor) -> None:
-        self.net, self.actor = net, actor
-        self._feat: torch.Tensor | None = None
-
-    def reset(self, seed: int) -> None:
-        self._feat = None
-
-    def __call__(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
-        feat = self.net.features(obs[None])
-        prev = feat if self._feat is None else self._feat
-        self._feat = feat
-        with torch.no_grad():
-            return self.actor(feat, prev)[0].numpy()
-
-
-def _env_key(cfg: RacingConfig, steps: int, track: str | None) -> str:
-    # the env does not depend on the run's seed: seeds of one config share their envs
-    return repr((sorted((k, v) for k, v in to_dict(cfg).items() if k != "seed"), steps, track))
-
-
-class EnvPool:
-    """The evaluation's envs, built once per env config and reused by every actor that drives
-    on it (``reset(seed=..., options=...)`` starts each episode afresh), and the default bot's
-    records per env config and evaluation set, which runs of one config share."""
-
-    def __init__(self) -> None:
-        self._envs: dict[str, list[gym.Env]] = {}
-        self._bot: dict[str, list[EpisodeRecord]] = {}
-
-    def get(self, cfg: RacingConfig, n: int, steps: int, track: str | None) -> list[gym.Env]:
-        """``n`` envs of the run's env (``make_env``) with ``steps``-step episodes."""
-        envs = self._envs.setdefault(_env_key(cfg, steps, track), [])
-        while len(envs) < n:
-            envs.append(make_env(cfg, steps=steps, track=track))
-        return envs[:n]
-
-    def bot(self, cfg: RacingConfig, episodes: Sequence[EvalEpisode], steps: int,
-            track: str | None) -> list[EpisodeRecord]:
-        """The default bot's records on ``episodes`` (driven once per env config)."""
-        key = repr((_env_key(_with_reference(cfg, "bot"), steps, track),
-                    [(e.seed, sorted(e.options.items())) for e in episodes]))
-        if key not in self._bot:
-            self._bot[key] = drive_reference(cfg, episodes, steps, track, "bot", self)
-        return self._bot[key]
-
-    def close(self) -> None:
-        """Close every env."""
-        for envs in self._envs.values():
-            for env in envs:
-                env.close()
-        self._envs.clear()
-
-
-def drive_actor(actor: RunActor, episodes: Sequence[EvalEpisode], steps: int,
-                track: str | None = None, video: Path | None = None,
-                pool: EnvPool | None = None) -> list[EpisodeRecord]:
-    """``actor`` deterministically on ``episodes`` of ``steps`` steps, all in one lockstep
-    batch, on the run's env (``track``: another track); ``video``: an MP4 of the first
-    episode; ``pool``: where the envs come from (default: built for this call)."""
-    cfg = actor.cfg
-    own = pool is None
-    pool = pool or EnvPool()
-    envs = pool.get(cfg, len(episodes), steps, track)
-    viewer = None
-    if video is not None:  # the first episode on an env that also renders the 480 px view
-        viewer = make_env(cfg, steps=steps, track=track, render_mode="rgb_array")
-        envs = [viewer, *envs[1:]]
-    d = envs[0].action_space.shape[0]
-    driver = LockstepActor(actor.net, actor.actor, steps,
-                           np.zeros((steps, len(envs), d), dtype=np.float32), actor.chooser)
-    writer = None if viewer is None or video is None else VideoWriter(
-        video, fps=viewer.metadata["render_fps"])
-
-    def on_step(t: int, actions: NDArray[Any], obs: NDArray[np.uint8],
-                rewards: NDArray[np.float32], infos: list[dict[str, Any]]) -> None:
-        driver.on_step(t, actions, obs, rewards, infos)
-        if writer is not None:
-            writer.write(envs[0].render())
-
-    try:
-        return run_lockstep(envs, driver, [e.seed for e in episodes], steps, on_step=on_step,
-                            desc=f"{actor.source.name} on the evaluation set",
-                            options=[e.options for e in episodes])
-    finally:
-        if writer is not None:
-            writer.close()
-        if viewer is not None:
-            viewer.close()
-        if own:
-            pool.close()
-
-
-def _reference_actions(_obs: NDArray[Any], infos: Sequence[dict[str, Any]]) -> NDArray[Any]:
-    return np.stack([i["reference_action"] for i in infos])
-
-
-def _with_reference(cfg: RacingConfig, reference: str) -> RacingConfig:
-    # a config with a ``reference`` field names the env's reference driver through it
-    return cfg.replace(reference=reference) if hasattr(cfg, "reference") else cfg
-
-
-def drive_reference(cfg: RacingConfig, episodes: Sequence[EvalEpisode], steps: int,
-                    track: str | None = None, reference: str = "bot",
-                    pool: EnvPool | None = None) -> list[EpisodeRecord]:
-    """The env's reference driver (``info["reference_action"]``) on ``episodes``, in lockstep,
-    on the run's env with ``reference`` as its reference (``"bot"``: the default bot)."""
-    if reference != "bot" and not hasattr(cfg, "reference"):
-        raise UsageError(f"reference {reference!r}: this version's racing config has no "
-                         "reference field")
-    own = pool is None
-    pool = pool or EnvPool()
-    envs = pool.get(_with_reference(cfg, reference), len(episodes), steps, track)
-    try:
-        return run_lockstep(envs, _reference_actions, [e.seed for e in episodes], steps,
-                            desc=f"{reference} on the evaluation set",
-                            options=[e.options for e in episodes])
-    finally:
-        if own:
-            pool.close()
-
-
-def _same_weights(a: RunActor, b: RunActor) -> bool:
-    """Whether ``a`` and ``b`` act alike: the same feature net, actor and proposer rule."""
-    if (a.chooser is None) != (b.chooser is None):
-        return False
-    sa, sb = a.net.state_dict() | a.actor.state_dict(), b.net.state_dict() | b.actor.state_dict()
-    return sa.keys() == sb.keys() and all(torch.equal(sa[k], sb[k]) for k in sa)
-
-
 def _cached_actor_records(path: Path, cfg: RacingConfig, eval_set: Sequence[EvalEpisode],
-                          steps: int, track: str | None,
-                          threads: int) -> list[EpisodeRecord] | None:
+                          steps: int, track: str | None, threads: int,
+                          fingerprint: str) -> list[EpisodeRecord] | None:
     """The ``actor`` records of the evaluation file ``path`` (a seed's shared pretrained
-    actor, evaluated before its trials), or ``None`` unless it drove the same episodes on the
-    same env (id, reference, control, track), steps and torch threads: the same actor there
-    gives the same returns bit for bit, so it need not drive again."""
+    actor, evaluated before its trials), or ``None`` unless that actor had ``fingerprint``
+    (:func:`actor_fingerprint`) and drove the same episodes on the same env (id, reference,
+    control, track), steps and torch threads: the same actor there gives the same returns bit
+    for bit, so it need not drive again."""
     if not path.exists():
         return None
     ev = json.loads(path.read_text())
@@ -321,7 +112,7 @@ def _cached_actor_records(path: Path, cfg: RacingConfig, eval_set: Sequence[Eval
     want = {"env_id": getattr(cfg, "env_id", None),
             "reference": str(getattr(cfg, "reference", "bot")),
             "control": str(getattr(cfg, "control", "steer")), "track": str(track or cfg.track),
-            "steps": steps, "torch_threads": threads}
+            "steps": steps, "torch_threads": threads, "actor_sha256": fingerprint}
     if any(ev.get(k) != v for k, v in want.items()) or ev["set"]["seeds"] != [
             e.seed for e in eval_set] or ev["set"]["start_progress"] != [
             e.options["start_progress"] for e in eval_set]:
@@ -362,6 +153,35 @@ def _set_threads(n: int | None) -> int:
     return before
 
 
+def _pretrained_records(run: Path, final: RunActor, pre_path: Path | None,
+                        final_records: list[EpisodeRecord], eval_set: Sequence[EvalEpisode],
+                        steps: int, track: str | None, threads: int, out_name: str,
+                        pool: EnvPool, notes: list[str]
+                        ) -> tuple[list[EpisodeRecord] | None, str | None]:
+    """The pretrained actor's records on the set and its fingerprint (``None``, ``None``
+    without one), driving it only where neither the final actor nor the seed's shared
+    pretrained evaluation already holds them; each shortcut adds a line to ``notes``."""
+    if pre_path is None:
+        notes.append("no pretrained actor kept (no pretrained.pt in the run folder or "
+                     "the sweep's seed<S>/pretrained): gain_vs_pretrained skipped")
+        return None, None
+    cfg = final.cfg
+    # on the run's env (the pretrained checkpoint's config differs in the RL stage)
+    pretrained = replace(load_actor(pre_path), cfg=cfg)
+    sha = actor_fingerprint(pretrained)
+    if same_weights(pretrained, final):
+        notes.append("the final actor is the pretrained actor: driven once")
+        return final_records, sha
+    shared = pre_path.parent / out_name
+    cached = None if pre_path.parent == run else _cached_actor_records(
+        shared, cfg, eval_set, steps, track, threads, sha)
+    if cached is not None:
+        notes.append(f"pretrained: the actor records of {shared} (same weights, set, env, "
+                     "steps and threads)")
+        return cached, sha
+    return drive_actor(pretrained, eval_set, steps, track, pool=pool), sha
+
+
 def evaluate_run(run: Path, episodes: int = EVALUATION_EPISODES, seed: int = EVALUATION_SEED,
                  steps: int | None = None, track: str | None = None, video: Path | None = None,
                  threads: int | None = None, reps: int = BOOTSTRAP_REPS,
@@ -382,19 +202,21 @@ def evaluate_run(run: Path, episodes: int = EVALUATION_EPISODES, seed: int = EVA
         bootstrap_seed: the bootstrap's seed.
         pool: the envs to drive on (default: built for this call).
         out_name: the file's name in the run folder (e.g. one per track).
-        method: the label its rows get (default: the run's ``method``; ``"pretrained"`` for
-            a seed's shared pretrained actor).
+        method: its rows' label (default: the run's ``method``; ``"pretrained"``: a seed's).
 
     Returns:
         ``evaluation.json``'s content: the run's identity (method, seed, reference, control,
         epoch, samples, track, steps), the set, per-episode ``returns`` of each actor (lists of
         K floats; ``pretrained`` ``None`` without a pretrained actor), ``recoveries`` and
-        ``laps`` alike, and ``stats``: the % of the bot and paired gains as IQM, mean and CIs.
+        ``laps`` alike, ``actor_sha256`` and ``pretrained_sha256`` (:func:`actor_fingerprint`
+        of the final and the pretrained actor), the ``machine`` (CPU model), and ``stats``:
+        the % of the bot and paired gains as IQM, mean and CIs.
     """
     run = Path(run)
     final = load_actor(run / CHECKPOINT)
     cfg = final.cfg
-    before = _set_threads(threads or cfg.torch_threads)
+    threads = threads or cfg.torch_threads
+    before = _set_threads(threads)
     own = pool is None
     pool = pool or EnvPool()
     try:
@@ -405,26 +227,9 @@ def evaluate_run(run: Path, episodes: int = EVALUATION_EPISODES, seed: int = EVA
         records: dict[str, list[EpisodeRecord] | None] = {
             "actor": drive_actor(final, eval_set, steps, track, video, pool)}
         pre_path = pretrained_checkpoint(run, cfg)
-        if pre_path is None:
-            notes.append("no pretrained actor kept (no pretrained.pt in the run folder or "
-                         "the sweep's seed<S>/pretrained): gain_vs_pretrained skipped")
-            records["pretrained"] = None
-        else:
-            # on the run's env (the pretrained checkpoint's config differs in the RL stage)
-            pretrained = replace(load_actor(pre_path), cfg=cfg)
-            shared = pre_path.parent / out_name
-            cached = None if pre_path.parent == run else _cached_actor_records(
-                shared, cfg, eval_set, steps, track, threads or cfg.torch_threads)
-            if _same_weights(pretrained, final):
-                records["pretrained"] = records["actor"]
-                notes.append("the final actor is the pretrained actor: driven once")
-            elif cached is not None:
-                records["pretrained"] = cached
-                notes.append(f"pretrained: the actor records of {shared} (same set, env, "
-                             "steps and threads)")
-            else:
-                records["pretrained"] = drive_actor(pretrained, eval_set, steps, track,
-                                                    pool=pool)
+        records["pretrained"], pre_sha = _pretrained_records(
+            run, final, pre_path, records["actor"], eval_set, steps, track, threads, out_name,
+            pool, notes)
         records["bot"] = pool.bot(cfg, eval_set, steps, track)
         records["reference"] = (records["bot"] if reference == "bot" else
                                 drive_reference(cfg, eval_set, steps, track, reference, pool))
@@ -437,15 +242,16 @@ def evaluate_run(run: Path, episodes: int = EVALUATION_EPISODES, seed: int = EVA
     per_round = (cfg.n_testing_episodes + cfg.explore_episodes) * cfg.l_testing_episodes
     result = {
         "format": EVALUATION_FORMAT, "run": str(run), "method": method or cfg.method,
-        "seed": cfg.seed,
-        "alpha": cfg.alpha, "preset": cfg.preset, "reference": reference,
+        "seed": cfg.seed, "alpha": cfg.alpha, "preset": cfg.preset, "reference": reference,
         "control": str(getattr(cfg, "control", "steer")), "stage": final.stage,
         "epoch": final.epoch, "samples": final.epoch * per_round,
         "env_id": getattr(cfg, "env_id", None), "track": str(track or cfg.track), "steps": steps,
-        "torch_threads": threads or cfg.torch_threads,
+        "torch_threads": threads, "machine": cpu_model(),
         "set": {"episodes": episodes, "seed": seed, "seeds": [e.seed for e in eval_set],
                 "start_progress": [e.options["start_progress"] for e in eval_set]},
         "pretrained_from": None if pre_path is None else str(pre_path),
+        "actor_sha256": actor_fingerprint(final),
+        "pretrained_sha256": pre_sha,
         "returns": {k: None if records[k] is None else returns[k] for k in ACTORS},
         "recoveries": {k: None if (r := records[k]) is None else [e.recoveries for e in r]
                        for k in ACTORS},

@@ -40,7 +40,7 @@ from regq_agent.checkpoint import CHECKPOINT, PRETRAINED, load_checkpoint, save_
 from regq_agent.cli import UsageError
 from regq_agent.critics import step_discount
 from regq_agent.networks import Actor, Critic
-from regq_agent.precision import set_precision
+from regq_agent.precision import resolve_device, set_precision
 from regq_agent.provenance import run_record
 from regq_agent.racing.config import RacingConfig, check_compatible, from_dict, to_dict
 from regq_agent.racing.data import (
@@ -67,7 +67,13 @@ from regq_agent.racing.results import (
     summarise,
     write_results,
 )
-from regq_agent.racing.supervised import compute_features, finetune_features, pretrain_actor
+from regq_agent.racing.supervised import (
+    DATASET_FEATURES,
+    compute_features,
+    dataset_features,
+    finetune_features,
+    pretrain_actor,
+)
 from regq_agent.racing.updates import (
     Targets,
     actor_batch,
@@ -92,7 +98,6 @@ __all__ = [  # re-exported from racing.data, racing.results and racing.updates
 
 STAGES = ("start", "baseline", "dataset", "features", "pretrain")
 DATASET = "dataset.npz"
-DATASET_FEATURES = "dataset_features.pt"  # frozen features of the dataset, for the RL stage
 DIAG_BATCH = 1024  # replay rows the per-epoch diagnostics are measured on
 
 
@@ -484,23 +489,3 @@ def run_epoch(run: Run, envs: list[gym.Env], dataset: LabelledDataset, epoch: in
     st.epoch = epoch + 1
     run.checkpoint("epochs")
     return entry["mean_reward"]
-
-
-def dataset_features(cfg: RacingConfig, net: FeatureNet, out: Path,
-                      init_from: Path | None) -> LabelledDataset:
-    """The supervised dataset's frozen features: from this run's or ``init_from``'s cache file,
-    else recorded again (deterministic) and passed through the frozen network."""
-    for folder in (out, init_from):
-        if folder is not None and (Path(folder) / DATASET_FEATURES).exists():
-            return LabelledDataset(**torch.load(Path(folder) / DATASET_FEATURES))
-    data = collect_dataset(cfg)
-    dataset = LabelledDataset.build(compute_features(net, data["frames"]), data)
-    save_dataset(dataset, out / DATASET_FEATURES)
-    return dataset
-
-
-def resolve_device(name: str) -> torch.device:
-    """``"auto"``: CUDA when available, else the CPU; otherwise the named torch device."""
-    if name == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    return torch.device(name)

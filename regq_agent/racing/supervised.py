@@ -1,10 +1,11 @@
 """The supervised stages of Algorithm 1: feature-network fine-tuning on single frames and the
-siamese actor's pretraining, both with loss (7)."""
+siamese actor's pretraining, both with loss (7), and the cache of the dataset's frozen features."""
 
 from __future__ import annotations
 
 import copy
 import math
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -16,8 +17,16 @@ from tqdm import tqdm
 from regq_agent.losses import supervised_loss
 from regq_agent.networks import Actor
 from regq_agent.racing.config import RacingConfig
-from regq_agent.racing.data import previous_index
+from regq_agent.racing.data import (
+    LabelledDataset,
+    collect_dataset,
+    previous_index,
+    save_dataset,
+)
 from regq_agent.racing.features import FeatureNet
+
+#: The run folder's cache of the supervised dataset's frozen features, for the RL stage.
+DATASET_FEATURES = "dataset_features.pt"
 
 
 # ----------------------------------------------------------------------------------------------
@@ -104,3 +113,16 @@ def pretrain_actor(
 # ----------------------------------------------------------------------------------------------
 # stage 5: greedy actor-critic epochs
 # ----------------------------------------------------------------------------------------------
+
+
+def dataset_features(cfg: RacingConfig, net: FeatureNet, out: Path,
+                      init_from: Path | None) -> LabelledDataset:
+    """The supervised dataset's frozen features: from this run's or ``init_from``'s cache file,
+    else recorded again (deterministic) and passed through the frozen network."""
+    for folder in (out, init_from):
+        if folder is not None and (Path(folder) / DATASET_FEATURES).exists():
+            return LabelledDataset(**torch.load(Path(folder) / DATASET_FEATURES))
+    data = collect_dataset(cfg)
+    dataset = LabelledDataset.build(compute_features(net, data["frames"]), data)
+    save_dataset(dataset, out / DATASET_FEATURES)
+    return dataset

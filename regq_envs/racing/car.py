@@ -23,6 +23,7 @@ import os
 from dataclasses import dataclass, fields
 from pathlib import Path
 
+import numpy as np
 import pymunk
 from pymunk._chipmunk_cffi import lib as _chipmunk
 
@@ -334,3 +335,26 @@ class Car:
         f_res += self._rolling_grass_n if on_grass else self._rolling_n
         f_res = min(f_res, self.spec.mass_kg * speed / dt_s)
         return f_res * vx / speed, f_res * vy / speed
+
+
+def walled_space(track: Track) -> pymunk.Space:
+    """A pymunk space without gravity (top-down) whose static body holds ``track``'s walls:
+    one segment (radius 1 m, friction 0.6, elasticity 0.1) per pair of consecutive finite
+    points of each closed wall polyline (:meth:`~regq_envs.racing.track.Track.wall_polylines`,
+    metres)."""
+    space = pymunk.Space()
+    space.gravity = (0.0, 0.0)
+    space.iterations = 10
+    static = space.static_body
+    walls = []
+    for line in track.wall_polylines():
+        n = len(line)
+        for i in range(n):
+            a, b = line[i], line[(i + 1) % n]
+            if np.isfinite(a).all() and np.isfinite(b).all():
+                seg = pymunk.Segment(static, tuple(a), tuple(b), 1.0)
+                seg.friction = 0.6
+                seg.elasticity = 0.1
+                walls.append(seg)
+    space.add(*walls)
+    return space

@@ -10,21 +10,18 @@ from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
-import pymunk
 from gymnasium import spaces
 from numpy.typing import NDArray
 
 from regq_envs.racing.bot import BotParams, CarState, SimplixBot
-from regq_envs.racing.car import Car, CarSpec
-from regq_envs.racing.references import REFERENCES, make_reference
+from regq_envs.racing.car import Car, CarSpec, walled_space
+from regq_envs.racing.options import check_options, make_track
+from regq_envs.racing.references import make_reference
 from regq_envs.racing.render import TrackImage, ViewRenderer
 from regq_envs.racing.track import Track
 
 CONTROL_DT_S = 0.05
-CONTROLS = ("steer", "steer_pedals")
-OBS_TYPES = ("pixels", "state")
 STATE_LOOKAHEAD_M = (10.0, 25.0, 50.0, 100.0)
-REWARDS = ("speed", "progress")
 #: Velocity along the track's direction (m/s) below whose negative the car drives the wrong way.
 WRONG_WAY_SPEED_MPS = 1.0
 
@@ -172,40 +169,14 @@ class RegQRacing(gym.Env[NDArray[Any], NDArray[np.float32]]):
         wrong_way_pays: bool = True,
         wrong_way_window_s: float | None = None,
     ) -> None:
-        if reference not in REFERENCES:
-            raise ValueError(f"reference must be one of {REFERENCES}, got {reference!r}")
-        if reward not in REWARDS:
-            raise ValueError(f"reward must be one of {REWARDS}, got {reward!r}")
-        if not isinstance(wrong_way_pays, bool):
-            raise ValueError(f"wrong_way_pays must be a bool, got {wrong_way_pays!r}")
-        if wrong_way_window_s is not None and (
-                isinstance(wrong_way_window_s, bool)
-                or not isinstance(wrong_way_window_s, int | float)
-                or not (math.isfinite(wrong_way_window_s) and wrong_way_window_s > 0)):
-            raise ValueError(f"wrong_way_window_s must be None or a number of seconds > 0, "
-                             f"got {wrong_way_window_s!r}")
-        if control not in CONTROLS:
-            raise ValueError(f"control must be one of {CONTROLS}, got {control!r}")
-        if obs_type not in OBS_TYPES:
-            raise ValueError(f"obs_type must be one of {OBS_TYPES}, got {obs_type!r}")
-        if not (isinstance(steer_range, int | float) and 0 < steer_range <= 1):
-            raise ValueError(f"steer_range must be in (0, 1], got {steer_range!r}")
-        size = (obs_size, obs_size) if isinstance(obs_size, int) else tuple(obs_size)
-        if len(size) != 2 or not all(isinstance(v, int) and 8 <= v <= 1024 for v in size):
-            raise ValueError(f"obs_size must be an int or (h, w) of ints in [8, 1024], "
-                             f"got {obs_size!r}")
-        if not (math.isfinite(view_m) and view_m > 0):
-            raise ValueError(f"view_m must be a positive number of metres, got {view_m!r}")
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be None or one of "
-                             f"{self.metadata['render_modes']}, got {render_mode!r}")
-        if not (isinstance(physics_substeps, int) and 1 <= physics_substeps <= 50):
-            raise ValueError(f"physics_substeps must be an int in [1, 50], "
-                             f"got {physics_substeps!r}")
-        if not (stuck_window_s > 0 and stuck_speed_mps >= 0):
-            raise ValueError("stuck_window_s must be > 0 and stuck_speed_mps >= 0")
-
-        self.track = self._make_track(track)
+        size = check_options(
+            control=control, steer_range=steer_range, obs_type=obs_type,
+            obs_size=obs_size, view_m=view_m, render_mode=render_mode,
+            render_modes=self.metadata["render_modes"], physics_substeps=physics_substeps,
+            stuck_window_s=stuck_window_s, stuck_speed_mps=stuck_speed_mps,
+            reference=reference, reward=reward, wrong_way_pays=wrong_way_pays,
+            wrong_way_window_s=wrong_way_window_s)
+        self.track = make_track(track)
         self.car_spec = CarSpec.load(car)
         self.control = control
         self.steer_range = float(steer_range)
@@ -260,34 +231,8 @@ class RegQRacing(gym.Env[NDArray[Any], NDArray[np.float32]]):
         self._reset_episode_state()
 
     # -- construction ------------------------------------------------------------------------
-    @staticmethod
-    def _make_track(track: str | os.PathLike[str] | Track) -> Track:
-        if isinstance(track, Track):
-            return track
-        if isinstance(track, str) and track.startswith("procedural:"):
-            try:
-                seed = int(track.split(":", 1)[1])
-            except ValueError:
-                raise ValueError(f"procedural track needs an integer seed, got {track!r}") from None
-            return Track.procedural(seed)
-        return Track.load(track)
-
     def _build_world(self) -> None:
-        self.space = pymunk.Space()
-        self.space.gravity = (0.0, 0.0)
-        self.space.iterations = 10
-        static = self.space.static_body
-        walls = []
-        for line in self.track.wall_polylines():
-            n = len(line)
-            for i in range(n):
-                a, b = line[i], line[(i + 1) % n]
-                if np.isfinite(a).all() and np.isfinite(b).all():
-                    seg = pymunk.Segment(static, tuple(a), tuple(b), 1.0)
-                    seg.friction = 0.6
-                    seg.elasticity = 0.1
-                    walls.append(seg)
-        self.space.add(*walls)
+        self.space = walled_space(self.track)
         self.car = Car(self.car_spec, self.space)
 
     def _reset_episode_state(self) -> None:

@@ -57,6 +57,7 @@ from regq_envs.racing.infos import (
     pack_columns,
     stack_columns,
 )
+from regq_envs.racing.options import make_track
 
 __all__ = ["RegQRacingVectorEnv"]
 
@@ -119,7 +120,7 @@ class _Cars:
     def __init__(self, n: int, max_episode_steps: int | None, kwargs: dict[str, Any],
                  same_step: bool = False) -> None:
         # one Track object: its walls, racing line and pre-rendered image are built once
-        track = RegQRacing._make_track(kwargs.get("track", "default"))
+        track = make_track(kwargs.get("track", "default"))
         self.envs = [RegQRacing(**{**kwargs, "track": track}) for _ in range(n)]
         self.max_steps = max_episode_steps
         self.same_step = same_step
