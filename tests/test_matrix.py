@@ -80,3 +80,21 @@ def test_a_tiny_matrix_runs_evaluates_copies_and_tabulates_then_skips_what_is_do
     new = json.loads((cell / "peer_regq" / "evaluation_default.json").read_text())
     assert new["pretrained_sha256"] == json.loads(before)["actor_sha256"]
     assert [r["pct_bot"] for r in third] == [r["pct_bot"] for r in rows]
+
+
+@pytest.mark.slow
+def test_the_sac_floor_trains_on_the_trials_env_and_is_evaluated_beside_them(tmp_path):
+    pytest.importorskip("stable_baselines3")
+    base = TINY.replace(epochs=1)
+    out, results = tmp_path / "runs", tmp_path / "results" / "bench"
+    rows = mx.matrix(base, ["novice"], "steer_pedals", ["dagger", "sac"], [0], out, results,
+                     tracks=(), episodes=2, eval_steps=15, reps=50)
+    sac = results / "novice-steer_pedals" / "seed0" / "sac"
+    ev = json.loads((sac / "evaluation_default.json").read_text())
+    assert (ev["method"], ev["env_id"], ev["control"], ev["reference"]) == (
+        "sac", "RegQRacing-v1", "steer_pedals", "novice")
+    assert ev["returns"]["pretrained"] is None and len(ev["returns"]["actor"]) == 2
+    assert ev["samples"] == base.epochs * base.n_testing_episodes * base.l_testing_episodes
+    assert (sac / "eval.csv").exists() and not (sac / "model.zip").exists()
+    row = next(r for r in rows if r["method"] == "sac")
+    assert row.get("gain_vs_pretrained") is None and row["gain_vs_dagger"] is not None

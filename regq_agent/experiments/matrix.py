@@ -21,6 +21,10 @@ does, in order:
 4. its small files (config, metrics, summary, diagnostics, evaluations; no checkpoint) into
    ``<results>/<R>-<control>/seed<S>/<trial>/``, ready to commit while the rest run.
 
+``--methods sac`` adds the floor: SB3 SAC from scratch (:mod:`regq_agent.racing.sac`) on the
+trials' env and reward, for their sample count, into ``seed<S>/sac``, evaluated alike (no
+pretrained actor; its rows pair with DAgger's).
+
 A job whose small files are already in ``<results>`` is skipped without pretraining, so a
 committed trial is never run again, even on a new machine with no ``<out>``. Where a seed's
 pretraining is made again (its checkpoint lost with a machine), its committed evaluations are
@@ -43,6 +47,7 @@ import json
 import os
 import shutil
 from collections.abc import Sequence
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -76,11 +81,13 @@ ENV_ID = "RegQRacing-v1"
 DEFAULT_METHODS = ("dagger", "regq", "regq_critic", "td3bc", "qfilter", "ibrl")
 #: A trial's files that are copied to the results folder (no checkpoint, no dataset).
 SMALL_FILES = ("config.json", "metrics.csv", "summary.json", "diagnostics.csv", "done.json",
-               "fig3.png")
+               "fig3.png", "eval.csv")
 PRETRAINED = "pretrained"
 #: What ``--methods`` takes: the comparison's methods and variants, and ``pretrained`` (each
 #: seed's shared stages and their evaluation alone, which every other job also runs first).
-METHOD_CHOICES = (PRETRAINED, *compare.CHOICES)
+METHOD_CHOICES = (PRETRAINED, *compare.CHOICES, "sac")
+#: The floor's trial folder and method name: SB3 SAC from pixels and the reward alone.
+SAC = "sac"
 
 
 def cell_dir(out: Path, reference: str, control: str) -> Path:
@@ -163,12 +170,41 @@ def _pretrained_stage(cfg: RacingConfig, cell: Path, tracks: tuple[str, ...], ep
         _copy_small_files(pre, pre_dest)
 
 
+def _sac_trial(cfg: RacingConfig, cell: Path, tracks: tuple[str, ...], episodes: int,
+               eval_seed: int, eval_steps: int | None, dest_cell: Path) -> str:
+    """The floor: SB3 SAC from scratch on the trials' env, for their samples, evaluated on
+    every track; its small files into ``dest_cell/seed<S>/sac`` (skipped when there)."""
+    from regq_agent.racing.data import make_env
+    from regq_agent.racing.sac import MODEL_FILE, SacSettings, evaluate_sac, train_sac
+
+    run, dest = cell / f"seed{cfg.seed}" / SAC, dest_cell / f"seed{cfg.seed}" / SAC
+    if trial_done(dest, tracks, None) and (dest / "done.json").exists():
+        return str(run)
+    per_round = (cfg.n_testing_episodes + cfg.explore_episodes) * cfg.l_testing_episodes
+    settings = SacSettings(samples=cfg.epochs * per_round, eval_every=per_round,
+                           eval_episodes=cfg.n_testing_episodes, seed=cfg.seed,
+                           threads=cfg.torch_threads)
+    if not (run / "done.json").exists():
+        train_sac(lambda: make_env(cfg), run, settings,
+                  {"racing_config": cfg.to_dict(), "sac": asdict(settings)},
+                  resume=(run / MODEL_FILE).exists(),
+                  make_bot=lambda: make_env(cfg.replace(reference="bot")))
+    for track in tracks:
+        name = f"evaluation_{Path(track).stem}.json"
+        if not (run / name).exists():
+            evaluate_sac(run, cfg, episodes, eval_seed, eval_steps, track, cfg.torch_threads,
+                         out_name=name)
+    _copy_small_files(run, dest)
+    return str(run)
+
+
 def run_matrix_trial(cfg: RacingConfig, cell: Path, method: str, tracks: tuple[str, ...],
                      episodes: int, eval_seed: int, eval_steps: int | None,
                      dest_cell: Path) -> str:
     """One (method, seed) cell of the matrix, start to end, for ``cfg.seed``; returns its run
     folder. Skipped when ``dest_cell`` already holds its small files (a committed trial).
-    ``method`` ``"pretrained"`` is step 1 alone.
+    ``method`` ``"pretrained"`` is step 1 alone; ``"sac"`` is the floor (:func:`_sac_trial`),
+    which needs no pretraining.
 
     1. The seed's shared stages into ``cell/seed<S>/pretrained`` unless done, under a lock
        that other trials of the seed wait on, then its evaluation on every track and its
@@ -179,6 +215,8 @@ def run_matrix_trial(cfg: RacingConfig, cell: Path, method: str, tracks: tuple[s
     """
     seed = cfg.seed
     pre, pre_dest = sw.pretrained_dir(cell, seed), dest_cell / f"seed{seed}" / PRETRAINED
+    if method == SAC:
+        return _sac_trial(cfg, cell, tracks, episodes, eval_seed, eval_steps, dest_cell)
     if method == PRETRAINED:
         if not trial_done(pre_dest, tracks, None):
             _pretrained_stage(cfg, cell, tracks, episodes, eval_seed, eval_steps, dest_cell)
@@ -311,7 +349,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--control", default="steer_pedals", choices=CONTROLS)
     parser.add_argument("--methods", nargs="+", default=list(DEFAULT_METHODS),
                         choices=METHOD_CHOICES,
-                        help="'pretrained' alone: only each seed's pretraining and its rows")
+                        help="'pretrained' alone: only each seed's pretraining and its rows; "
+                             "'sac': the floor, SB3 SAC from scratch on the trials' env and "
+                             "samples (needs stable-baselines3)")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--preset", choices=sorted(PRESETS), default="cpu")
     parser.add_argument("--out", type=Path, default=Path("runs/matrix"),

@@ -182,6 +182,37 @@ def _pretrained_records(run: Path, final: RunActor, pre_path: Path | None,
     return drive_actor(pretrained, eval_set, steps, track, pool=pool), sha
 
 
+def evaluation_record(cfg: RacingConfig, records: dict[str, list[EpisodeRecord] | None],
+                      eval_set: Sequence[EvalEpisode], steps: int, track: str | None,
+                      threads: int, reps: int, bootstrap_seed: int, notes: list[str],
+                      **identity: Any) -> dict[str, Any]:
+    """``evaluation.json``'s content from each actor's records on ``eval_set`` (see
+    :func:`evaluate_run`); ``identity``: ``run``, ``method``, ``stage``, ``epoch``, ``samples``
+    and the pretrained actor's and fingerprints' fields, which the env's fields join."""
+    returns = {k: _returns(v) for k, v in records.items() if v is not None}
+    stats = _estimates({k: np.array([v]) for k, v in returns.items()}, bootstrap_seed, reps)
+    head = {"format": EVALUATION_FORMAT, "run": identity.pop("run"),
+            "method": identity.pop("method"), "seed": cfg.seed, "alpha": cfg.alpha,
+            "preset": cfg.preset, "reference": str(getattr(cfg, "reference", "bot")),
+            "control": str(getattr(cfg, "control", "steer"))}
+    return {
+        **head, **{k: identity.pop(k) for k in ("stage", "epoch", "samples")},
+        "env_id": getattr(cfg, "env_id", None), "track": str(track or cfg.track), "steps": steps,
+        "torch_threads": threads, "machine": cpu_model(),
+        "set": {"episodes": len(eval_set), "seed": eval_set[0].seed,
+                "seeds": [e.seed for e in eval_set],
+                "start_progress": [e.options["start_progress"] for e in eval_set]},
+        **identity,
+        "returns": {k: None if records.get(k) is None else returns[k] for k in ACTORS},
+        "recoveries": {k: None if (r := records.get(k)) is None else [e.recoveries for e in r]
+                       for k in ACTORS},
+        "laps": {k: None if (r := records.get(k)) is None else [e.laps for e in r]
+                 for k in ACTORS},
+        "bootstrap": {"reps": reps, "seed": bootstrap_seed, "over": "episodes"},
+        "stats": stats, "notes": notes,
+    }
+
+
 def evaluate_run(run: Path, episodes: int = EVALUATION_EPISODES, seed: int = EVALUATION_SEED,
                  steps: int | None = None, track: str | None = None, video: Path | None = None,
                  threads: int | None = None, reps: int = BOOTSTRAP_REPS,
@@ -237,29 +268,13 @@ def evaluate_run(run: Path, episodes: int = EVALUATION_EPISODES, seed: int = EVA
         torch.set_num_threads(before)
         if own:
             pool.close()
-    returns = {k: _returns(v) for k, v in records.items() if v is not None}
-    stats = _estimates({k: np.array([v]) for k, v in returns.items()}, bootstrap_seed, reps)
     per_round = (cfg.n_testing_episodes + cfg.explore_episodes) * cfg.l_testing_episodes
-    result = {
-        "format": EVALUATION_FORMAT, "run": str(run), "method": method or cfg.method,
-        "seed": cfg.seed, "alpha": cfg.alpha, "preset": cfg.preset, "reference": reference,
-        "control": str(getattr(cfg, "control", "steer")), "stage": final.stage,
-        "epoch": final.epoch, "samples": final.epoch * per_round,
-        "env_id": getattr(cfg, "env_id", None), "track": str(track or cfg.track), "steps": steps,
-        "torch_threads": threads, "machine": cpu_model(),
-        "set": {"episodes": episodes, "seed": seed, "seeds": [e.seed for e in eval_set],
-                "start_progress": [e.options["start_progress"] for e in eval_set]},
-        "pretrained_from": None if pre_path is None else str(pre_path),
-        "actor_sha256": actor_fingerprint(final),
-        "pretrained_sha256": pre_sha,
-        "returns": {k: None if records[k] is None else returns[k] for k in ACTORS},
-        "recoveries": {k: None if (r := records[k]) is None else [e.recoveries for e in r]
-                       for k in ACTORS},
-        "laps": {k: None if (r := records[k]) is None else [e.laps for e in r]
-                 for k in ACTORS},
-        "bootstrap": {"reps": reps, "seed": bootstrap_seed, "over": "episodes"},
-        "stats": stats, "notes": notes,
-    }
+    result = evaluation_record(
+        cfg, records, eval_set, steps, track, threads, reps, bootstrap_seed, notes,
+        run=str(run), method=method or cfg.method, stage=final.stage, epoch=final.epoch,
+        samples=final.epoch * per_round,
+        pretrained_from=None if pre_path is None else str(pre_path),
+        actor_sha256=actor_fingerprint(final), pretrained_sha256=pre_sha)
     write_json(run / out_name, result)
     return result
 

@@ -17,24 +17,52 @@ The defaults here give SAC the same gradient budget as our agent's cpu preset in
 step of batch 64 every 10 samples (``--train-freq 10 --gradient-steps 1 --batch-size 64``; the
 agent makes 1,500 critic and 1,500 actor steps of batch 64 per 15,000 samples). Pass
 ``--train-freq 1 --batch-size 256`` for SB3's own defaults.
+
+The benchmark matrix's floor (``python -m regq_agent.run matrix --methods sac``) calls
+:func:`train_sac` on the trials' own env (``make_env`` of the matrix's config: ``RegQRacing-v1``,
+the run's control, steering range and bot limit), for the trials' sample count, and
+:func:`evaluate_sac` drives the final policy on the fixed evaluation set beside the reference
+and the default bot, into the trials' ``evaluation_<track>.json`` layout (no pretrained actor).
 """
 
 from __future__ import annotations
 
 import csv
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from numpy.typing import NDArray
 
 import regq_envs  # noqa: F401
 from regq_agent.cli import Parser
 from regq_agent.provenance import run_record
+from regq_agent.runlock import hold_run
 from regq_envs.atomic import atomic_write, write_csv, write_json
 from regq_envs.rollout import reference_policy, run_episode, run_episodes
 
 EVAL_COLUMNS = ("samples", "episode", "seed", "total_reward", "pct_of_bot")
+MODEL_FILE = "model.zip"
+
+
+@dataclass(frozen=True)
+class SacSettings:
+    """SAC's budget and SB3 arguments (see the module for the update budget)."""
+
+    samples: int = 165_000  #: env samples in all
+    eval_every: int = 15_000  #: samples per chunk, each followed by its test episodes
+    eval_episodes: int = 5  #: test episodes per chunk
+    buffer_size: int = 50_000  #: replay size, frames
+    learning_starts: int = 1000
+    batch_size: int = 64
+    train_freq: int = 10
+    gradient_steps: int = 1
+    seed: int = 0
+    threads: int = 2  #: torch threads
+
 
 def evaluate_policy(model: Any, env: gym.Env, episodes: int, seed: int) -> list[float]:
     """Total reward of ``episodes`` deterministic episodes of an SB3 model (seeds ``seed + k``)."""
@@ -44,24 +72,153 @@ def evaluate_policy(model: Any, env: gym.Env, episodes: int, seed: int) -> list[
     return [r.total_reward for r in run_episodes(env, policy, range(seed, seed + episodes))]
 
 
+def train_sac(make: Callable[[], gym.Env], out: Path, settings: SacSettings,
+              config: dict[str, Any], resume: bool = False,
+              make_bot: Callable[[], gym.Env] | None = None) -> dict[str, Any]:
+    """SB3 SAC (``CnnPolicy``) on envs of ``make`` into ``out``, resumable; returns the summary.
+    ``pct_of_bot`` is against the reference of ``make_bot``'s env (default ``make``'s) on
+    ``eval_episodes`` episodes (reset seeds 10000 + k): give it the default bot's env where
+    ``make``'s reference is another.
+
+    ``out`` gets ``config.json`` (``config`` and the run record), ``model.zip`` and
+    ``replay.pkl`` after every chunk (atomically), ``eval.csv`` (a row per test episode of each
+    chunk), then ``summary.json`` and ``done.json``. The folder is held for the whole run.
+    """
+    import torch
+    from stable_baselines3 import SAC
+
+    torch.set_num_threads(settings.threads)
+    model_file, buffer_file, csv_file = out / MODEL_FILE, out / "replay.pkl", out / "eval.csv"
+    with hold_run(out):
+        if model_file.exists() and not resume:
+            raise SystemExit(f"{out} already holds a run; pass --resume or another --out")
+        write_json(out / "config.json", {**config, "run": run_record()})
+        env, eval_env = make(), make()
+        bot_env = eval_env if make_bot is None else make_bot()
+        bot = [run_episode(bot_env, reference_policy, 10_000 + k).total_reward
+               for k in range(settings.eval_episodes)]
+        if bot_env is not eval_env:
+            bot_env.close()
+        bot_mean = float(np.mean(bot))
+        if model_file.exists():
+            model = SAC.load(model_file, env=env, device="cpu")
+            if buffer_file.exists():
+                model.load_replay_buffer(buffer_file)
+        else:
+            model = SAC("CnnPolicy", env, buffer_size=settings.buffer_size, seed=settings.seed,
+                        learning_starts=settings.learning_starts,
+                        batch_size=settings.batch_size, train_freq=settings.train_freq,
+                        gradient_steps=settings.gradient_steps, optimize_memory_usage=True,
+                        replay_buffer_kwargs={"handle_timeout_termination": False},
+                        device="cpu", verbose=0)
+        rows = []
+        if csv_file.exists():  # a resumed run: keep the evaluations up to the saved model
+            with csv_file.open(newline="") as f:
+                rows = [r for r in csv.DictReader(f)
+                        if int(r["samples"]) <= model.num_timesteps]
+        seed0 = settings.seed * 1000
+        while model.num_timesteps < settings.samples:
+            chunk = min(settings.eval_every, settings.samples - model.num_timesteps)
+            model.learn(total_timesteps=chunk, reset_num_timesteps=False)
+            totals = evaluate_policy(model, eval_env, settings.eval_episodes, seed=seed0)
+            rows += [{"samples": model.num_timesteps, "episode": k, "seed": seed0 + k,
+                      "total_reward": round(total, 2),
+                      "pct_of_bot": round(100 * total / bot_mean, 2)}
+                     for k, total in enumerate(totals)]
+            for target, save in ((model_file, model.save),
+                                 (buffer_file, model.save_replay_buffer)):
+                atomic_write(target, save)
+            write_csv(csv_file, EVAL_COLUMNS, rows)
+            print(f"{model.num_timesteps} samples: mean test reward {np.mean(totals):.0f} "
+                  f"({100 * np.mean(totals) / bot_mean:.1f}% of the bot)", flush=True)
+        last = [float(r["pct_of_bot"]) for r in rows
+                if int(r["samples"]) == model.num_timesteps]
+        summary = {"seed": settings.seed, "samples": model.num_timesteps,
+                   "bot_mean_return": bot_mean, "final_mean_pct_of_bot": float(np.mean(last))}
+        write_json(out / "summary.json", summary)
+        write_json(out / "done.json", {"samples": model.num_timesteps})
+        env.close()
+        eval_env.close()
+    return summary
+
+
+class SB3BatchPolicy:
+    """An SB3 model as a :func:`regq_envs.rollout.run_lockstep` batch policy: observations
+    ``(N, H, W, 3)`` uint8 -> its deterministic actions ``(N, d)`` float32."""
+
+    def __init__(self, model: Any) -> None:
+        self.model = model
+
+    def __call__(self, obs: NDArray[np.uint8], infos: list[dict[str, Any]]) -> NDArray[Any]:
+        return np.asarray(self.model.predict(obs, deterministic=True)[0], dtype=np.float32)
+
+
+def evaluate_sac(run: Path, cfg: Any, episodes: int, seed: int, steps: int | None,
+                 track: str | None, threads: int, reps: int | None = None,
+                 out_name: str = "evaluation.json", pool: Any = None) -> dict[str, Any]:
+    """The SAC run ``run``'s final policy on the evaluation set of ``episodes`` episodes (first
+    reset seed ``seed``), beside ``cfg``'s reference and the default bot on the same episodes,
+    on ``cfg``'s env (``make_env``; ``track``: another track); written to ``run/out_name``
+    in :func:`regq_agent.racing.evaluate.evaluate_run`'s layout, method ``sac``, with no
+    pretrained actor. ``cfg``: the :class:`~regq_agent.racing.config.RacingConfig` whose env
+    SAC trained on."""
+    import torch
+    from stable_baselines3 import SAC
+
+    from regq_agent.racing.actors import EnvPool, drive_reference
+    from regq_agent.racing.evaluate import evaluation_record
+    from regq_agent.stats import BOOTSTRAP_REPS
+    from regq_envs.racing.evaluation import evaluation_set
+    from regq_envs.rollout import run_lockstep
+
+    torch.set_num_threads(threads)
+    model = SAC.load(run / MODEL_FILE, device="cpu")
+    steps = steps or cfg.l_testing_episodes
+    eval_set = evaluation_set(episodes, seed)
+    own = pool is None
+    pool = pool or EnvPool()
+    try:
+        records: dict[str, Any] = {"actor": run_lockstep(
+            pool.get(cfg, len(eval_set), steps, track), SB3BatchPolicy(model),
+            [e.seed for e in eval_set], steps, desc="SAC on the evaluation set",
+            options=[e.options for e in eval_set]), "pretrained": None}
+        records["bot"] = pool.bot(cfg, eval_set, steps, track)
+        reference = str(getattr(cfg, "reference", "bot"))
+        records["reference"] = (records["bot"] if reference == "bot" else
+                                drive_reference(cfg, eval_set, steps, track, reference, pool))
+    finally:
+        if own:
+            pool.close()
+    result = evaluation_record(
+        cfg, records, eval_set, steps, track, threads, reps or BOOTSTRAP_REPS, 0,
+        ["SB3 SAC from pixels and the reward alone: no pretrained actor"], run=str(run),
+        method="sac", stage="sac", epoch=cfg.epochs, samples=int(model.num_timesteps),
+        pretrained_from=None, actor_sha256=None, pretrained_sha256=None)
+    write_json(run / out_name, result)
+    return result
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = Parser(prog="python -m regq_agent.run sac",
-                                     description=__doc__.splitlines()[0])
-    parser.add_argument("--samples", type=int, default=165_000, help="env samples in all")
-    parser.add_argument("--eval-every", type=int, default=15_000, help="samples per chunk")
-    parser.add_argument("--eval-episodes", type=int, default=5)
+    """``python -m regq_agent.run sac``."""
+    parser = Parser(prog="python -m regq_agent.run sac", description=__doc__.splitlines()[0])
+    defaults = SacSettings()
+    parser.add_argument("--samples", type=int, default=defaults.samples, help="env samples in all")
+    parser.add_argument("--eval-every", type=int, default=defaults.eval_every,
+                        help="samples per chunk")
+    parser.add_argument("--eval-episodes", type=int, default=defaults.eval_episodes)
     parser.add_argument("--episode-steps", type=int, default=3000)
-    parser.add_argument("--buffer-size", type=int, default=50_000, help="replay size, frames")
-    parser.add_argument("--learning-starts", type=int, default=1000)
-    parser.add_argument("--batch-size", type=int, default=64,
+    parser.add_argument("--buffer-size", type=int, default=defaults.buffer_size,
+                        help="replay size, frames")
+    parser.add_argument("--learning-starts", type=int, default=defaults.learning_starts)
+    parser.add_argument("--batch-size", type=int, default=defaults.batch_size,
                         help="replay samples per gradient step (SB3's default: 256)")
-    parser.add_argument("--train-freq", type=int, default=10,
+    parser.add_argument("--train-freq", type=int, default=defaults.train_freq,
                         help="env samples between training phases (SB3's default: 1)")
-    parser.add_argument("--gradient-steps", type=int, default=1,
+    parser.add_argument("--gradient-steps", type=int, default=defaults.gradient_steps,
                         help="gradient steps per training phase (SB3's default: 1)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--track", default="default")
-    parser.add_argument("--threads", type=int, default=2, help="torch threads")
+    parser.add_argument("--threads", type=int, default=defaults.threads, help="torch threads")
     parser.add_argument("--out", type=Path, default=Path("runs/sac"))
     parser.add_argument("--resume", action="store_true")
     args = parser.parse_args(argv)
@@ -69,56 +226,17 @@ def main(argv: list[str] | None = None) -> int:
         if getattr(args, name) < 1:
             parser.error(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
     try:
-        import torch
-        from stable_baselines3 import SAC
+        import stable_baselines3  # noqa: F401
     except ImportError as exc:
         raise SystemExit("the SAC baseline needs stable-baselines3 (the test extra)") from exc
-
-    torch.set_num_threads(args.threads)
-    out = args.out
-    model_file, buffer_file, csv_file = out / "model.zip", out / "replay.pkl", out / "eval.csv"
-    if model_file.exists() and not args.resume:
-        raise SystemExit(f"{out} already holds a run; pass --resume or another --out")
-    out.mkdir(parents=True, exist_ok=True)
-    write_json(out / "config.json", {**vars(args), "run": run_record()})
+    settings = SacSettings(
+        samples=args.samples, eval_every=args.eval_every, eval_episodes=args.eval_episodes,
+        buffer_size=args.buffer_size, learning_starts=args.learning_starts,
+        batch_size=args.batch_size, train_freq=args.train_freq,
+        gradient_steps=args.gradient_steps, seed=args.seed, threads=args.threads)
 
     def make() -> gym.Env:
         return gym.make("RegQRacing-v0", track=args.track, max_episode_steps=args.episode_steps)
 
-    env, eval_env = make(), make()
-    bot = [run_episode(eval_env, reference_policy, 10_000 + k).total_reward
-           for k in range(args.eval_episodes)]
-    bot_mean = float(np.mean(bot))
-    if model_file.exists():
-        model = SAC.load(model_file, env=env, device="cpu")
-        if buffer_file.exists():
-            model.load_replay_buffer(buffer_file)
-    else:
-        model = SAC("CnnPolicy", env, buffer_size=args.buffer_size, seed=args.seed,
-                    learning_starts=args.learning_starts, batch_size=args.batch_size,
-                    train_freq=args.train_freq, gradient_steps=args.gradient_steps,
-                    optimize_memory_usage=True,
-                    replay_buffer_kwargs={"handle_timeout_termination": False},
-                    device="cpu", verbose=0)
-    rows = []
-    if csv_file.exists():  # a resumed run: keep the evaluations up to the saved model
-        with csv_file.open(newline="") as f:
-            rows = [r for r in csv.DictReader(f) if int(r["samples"]) <= model.num_timesteps]
-    while model.num_timesteps < args.samples:
-        chunk = min(args.eval_every, args.samples - model.num_timesteps)
-        model.learn(total_timesteps=chunk, reset_num_timesteps=False)
-        totals = evaluate_policy(model, eval_env, args.eval_episodes, seed=args.seed * 1000)
-        rows += [{"samples": model.num_timesteps, "episode": k, "seed": args.seed * 1000 + k,
-                  "total_reward": round(total, 2), "pct_of_bot": round(100 * total / bot_mean, 2)}
-                 for k, total in enumerate(totals)]
-        for target, save in ((model_file, model.save), (buffer_file, model.save_replay_buffer)):
-            atomic_write(target, save)
-        write_csv(csv_file, EVAL_COLUMNS, rows)
-        print(f"{model.num_timesteps} samples: mean test reward {np.mean(totals):.0f} "
-              f"({100 * np.mean(totals) / bot_mean:.1f}% of the bot)", flush=True)
-    last = [float(r["pct_of_bot"]) for r in rows if int(r["samples"]) == model.num_timesteps]
-    write_json(out / "summary.json", {"seed": args.seed, "samples": model.num_timesteps,
-                                      "bot_mean_return": bot_mean,
-                                      "final_mean_pct_of_bot": float(np.mean(last))})
-    write_json(out / "done.json", {"samples": model.num_timesteps})
+    train_sac(make, args.out, settings, vars(args), resume=args.resume)
     return 0
