@@ -85,7 +85,7 @@ def test_a_tiny_matrix_runs_evaluates_copies_and_tabulates_then_skips_what_is_do
 @pytest.mark.slow
 def test_the_sac_floor_trains_on_the_trials_env_and_is_evaluated_beside_them(tmp_path):
     pytest.importorskip("stable_baselines3")
-    base = TINY.replace(epochs=1)
+    base = TINY.replace(epochs=1, image_size=40)  # SB3's NatureCNN needs 36 px at least
     out, results = tmp_path / "runs", tmp_path / "results" / "bench"
     rows = mx.matrix(base, ["novice"], "steer_pedals", ["dagger", "sac"], [0], out, results,
                      tracks=(), episodes=2, eval_steps=15, reps=50)
