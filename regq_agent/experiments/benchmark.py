@@ -135,7 +135,8 @@ def _row(group: Sequence[dict[str, Any]], evals: Sequence[dict[str, Any]], seed:
     if actor is None or bot is None or ref is None:
         raise UsageError(f"{first['run']}: the evaluation lacks the actor's, the bot's or "
                          "the reference's returns")
-    pre = _array(group, "pretrained")
+    # a seed's pretrained actor is its own baseline: no gain to state
+    pre = None if first["method"] == "pretrained" else _array(group, "pretrained")
     partners = [_dagger_partner(e, evals) for e in group]
     dagger = (None if any(p is None for p in partners) else
               np.array([p["returns"]["actor"] for p in partners if p is not None]))
