@@ -57,7 +57,7 @@ def cpu_model() -> str:
         pass
     import platform
 
-    return platform.processor() or "unknown"
+    return platform.processor() or platform.machine() or "unknown"
 
 
 def resolve(name: str, device: torch.device | str = "cpu") -> str:

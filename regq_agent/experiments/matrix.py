@@ -72,8 +72,8 @@ from regq_agent.stats import BOOTSTRAP_REPS, interval_estimate
 from regq_envs.atomic import write_json
 from regq_envs.racing.evaluation import EVALUATION_EPISODES, EVALUATION_SEED
 
-__all__ = ["SMALL_FILES", "cell_dir", "evaluate_trial", "matrix", "plot_reference",
-           "run_matrix_trial", "tables", "trial_done"]
+__all__ = ["SMALL_FILES", "cell_dir", "evaluate_trial", "evaluation_name", "matrix",
+           "plot_reference", "run_matrix_trial", "tables", "trial_done"]
 
 #: The benchmark's env: wrong-way driving is recovered and earns nothing.
 ENV_ID = "RegQRacing-v1"
@@ -95,6 +95,11 @@ def cell_dir(out: Path, reference: str, control: str) -> Path:
     return out / f"{reference}-{control}"
 
 
+def evaluation_name(track: str) -> str:
+    """The evaluation file of ``track`` (a name or a track file) in a run folder."""
+    return f"evaluation_{Path(track).stem}.json"
+
+
 def evaluate_trial(run: str, tracks: tuple[str, ...], episodes: int, seed: int,
                    steps: int | None, method: str | None, threads: int) -> str:
     """``run``'s final actor on the evaluation set of each track, into
@@ -107,7 +112,7 @@ def evaluate_trial(run: str, tracks: tuple[str, ...], episodes: int, seed: int,
     pool = EnvPool()
     try:
         for track in tracks:
-            name = f"evaluation_{Path(track).stem}.json"
+            name = evaluation_name(track)
             if not (Path(run) / name).exists():
                 evaluate_run(Path(run), episodes, seed, steps, track, threads=threads,
                              pool=pool, out_name=name, method=method)
@@ -125,7 +130,7 @@ def _copy_small_files(run: Path, dest: Path) -> None:
 
 
 def _evaluated(dest: Path, tracks: Sequence[str]) -> bool:
-    return all((dest / f"evaluation_{Path(t).stem}.json").exists() for t in tracks)
+    return all((dest / evaluation_name(t)).exists() for t in tracks)
 
 
 def trial_done(dest: Path, tracks: Sequence[str], epochs: int | None) -> bool:
@@ -180,7 +185,7 @@ def _sac_trial(cfg: RacingConfig, cell: Path, tracks: tuple[str, ...], episodes:
     run, dest = cell / f"seed{cfg.seed}" / SAC, dest_cell / f"seed{cfg.seed}" / SAC
     if trial_done(dest, tracks, None) and (dest / "done.json").exists():
         return str(run)
-    per_round = (cfg.n_testing_episodes + cfg.explore_episodes) * cfg.l_testing_episodes
+    per_round = compare._samples_per_round(cfg)
     settings = SacSettings(samples=cfg.epochs * per_round, eval_every=per_round,
                            eval_episodes=cfg.n_testing_episodes, seed=cfg.seed,
                            threads=cfg.torch_threads)
@@ -190,7 +195,7 @@ def _sac_trial(cfg: RacingConfig, cell: Path, tracks: tuple[str, ...], episodes:
                   resume=(run / MODEL_FILE).exists(),
                   make_bot=lambda: make_env(cfg.replace(reference="bot")))
     for track in tracks:
-        name = f"evaluation_{Path(track).stem}.json"
+        name = evaluation_name(track)
         if not (run / name).exists():
             evaluate_sac(run, cfg, episodes, eval_seed, eval_steps, track, cfg.torch_threads,
                          out_name=name)
@@ -214,13 +219,12 @@ def run_matrix_trial(cfg: RacingConfig, cell: Path, method: str, tracks: tuple[s
        files into ``dest_cell/seed<S>/peer_<method>``.
     """
     seed = cfg.seed
-    pre, pre_dest = sw.pretrained_dir(cell, seed), dest_cell / f"seed{seed}" / PRETRAINED
     if method == SAC:
         return _sac_trial(cfg, cell, tracks, episodes, eval_seed, eval_steps, dest_cell)
     if method == PRETRAINED:
-        if not trial_done(pre_dest, tracks, None):
+        if not trial_done(dest_cell / f"seed{seed}" / PRETRAINED, tracks, None):
             _pretrained_stage(cfg, cell, tracks, episodes, eval_seed, eval_steps, dest_cell)
-        return str(pre)
+        return str(sw.pretrained_dir(cell, seed))
     mcfg = compare.method_config(cfg, method, seed)
     name = compare.trial_name(mcfg, method)
     run, dest = sw.trial_dir(cell, name, seed), dest_cell / f"seed{seed}" / name

@@ -71,7 +71,7 @@ def measure(run: Path, tracks: Sequence[str], seeds: Sequence[int], steps: int |
     """The rows of :data:`COLUMNS` for ``run``'s final actor (see the module)."""
     import torch
 
-    from regq_agent.racing.actors import load_actor
+    from regq_agent.racing.actors import load_actor, reference_actions
     from regq_agent.racing.data import LockstepActor, make_env
     from regq_envs.rollout import run_lockstep
 
@@ -90,9 +90,8 @@ def measure(run: Path, tracks: Sequence[str], seeds: Sequence[int], steps: int |
             tally = _Tally(len(envs))
             actor = run_lockstep(envs, driver, seeds, steps, on_step=tally,
                                  desc=f"{env_id} {track}")
-            reference = run_lockstep(
-                envs, lambda _o, infos: np.stack([i["reference_action"] for i in infos]),
-                seeds, steps, desc=f"{env_id} {track}: reference")
+            reference = run_lockstep(envs, reference_actions, seeds, steps,
+                                     desc=f"{env_id} {track}: reference")
             for env in envs:
                 env.close()
             for k, seed in enumerate(seeds):

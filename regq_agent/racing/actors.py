@@ -46,7 +46,7 @@ __all__ = [
     "load_actor",
     "load_policy",
     "pretrained_checkpoint",
-    "same_weights",
+    "reference_actions",
 ]
 
 
@@ -184,6 +184,15 @@ class EnvPool:
             self._bot[key] = drive_reference(cfg, episodes, steps, track, "bot", self)
         return self._bot[key]
 
+    def reference(self, cfg: RacingConfig, episodes: Sequence[EvalEpisode], steps: int,
+                  track: str | None) -> list[EpisodeRecord]:
+        """The run's own reference (its config's ``reference``, else the default bot) on
+        ``episodes``: the default bot's records where that is the reference."""
+        reference = str(getattr(cfg, "reference", "bot"))
+        if reference == "bot":
+            return self.bot(cfg, episodes, steps, track)
+        return drive_reference(cfg, episodes, steps, track, reference, self)
+
     def close(self) -> None:
         """Close every env."""
         for envs in self._envs.values():
@@ -231,7 +240,9 @@ def drive_actor(actor: RunActor, episodes: Sequence[EvalEpisode], steps: int,
             pool.close()
 
 
-def _reference_actions(_obs: NDArray[Any], infos: Sequence[dict[str, Any]]) -> NDArray[Any]:
+def reference_actions(_obs: NDArray[Any], infos: Sequence[dict[str, Any]]) -> NDArray[Any]:
+    """A lockstep batch policy that drives each env's reference: ``info["reference_action"]``
+    stacked, ``(N, d)``."""
     return np.stack([i["reference_action"] for i in infos])
 
 
@@ -252,7 +263,7 @@ def drive_reference(cfg: RacingConfig, episodes: Sequence[EvalEpisode], steps: i
     pool = pool or EnvPool()
     envs = pool.get(_with_reference(cfg, reference), len(episodes), steps, track)
     try:
-        return run_lockstep(envs, _reference_actions, [e.seed for e in episodes], steps,
+        return run_lockstep(envs, reference_actions, [e.seed for e in episodes], steps,
                             desc=f"{reference} on the evaluation set",
                             options=[e.options for e in episodes])
     finally:
@@ -270,10 +281,3 @@ def actor_fingerprint(actor: RunActor) -> str:
             digest.update(part[key].detach().cpu().contiguous().numpy().tobytes())
     return digest.hexdigest()
 
-
-def same_weights(a: RunActor, b: RunActor) -> bool:
-    """Whether ``a`` and ``b`` act alike: the same feature net, actor and proposer rule."""
-    if (a.chooser is None) != (b.chooser is None):
-        return False
-    sa, sb = a.net.state_dict() | a.actor.state_dict(), b.net.state_dict() | b.actor.state_dict()
-    return sa.keys() == sb.keys() and all(torch.equal(sa[k], sb[k]) for k in sa)

@@ -57,7 +57,6 @@ from regq_agent.racing.actors import (
     load_actor,
     load_policy,
     pretrained_checkpoint,
-    same_weights,
 )
 from regq_agent.racing.config import RacingConfig
 from regq_agent.stats import BOOTSTRAP_REPS, interval_estimate, over_episodes, paired_gain, pct_of
@@ -153,7 +152,7 @@ def _set_threads(n: int | None) -> int:
     return before
 
 
-def _pretrained_records(run: Path, final: RunActor, pre_path: Path | None,
+def _pretrained_records(run: Path, final: RunActor, final_sha: str, pre_path: Path | None,
                         final_records: list[EpisodeRecord], eval_set: Sequence[EvalEpisode],
                         steps: int, track: str | None, threads: int, out_name: str,
                         pool: EnvPool, notes: list[str]
@@ -169,7 +168,7 @@ def _pretrained_records(run: Path, final: RunActor, pre_path: Path | None,
     # on the run's env (the pretrained checkpoint's config differs in the RL stage)
     pretrained = replace(load_actor(pre_path), cfg=cfg)
     sha = actor_fingerprint(pretrained)
-    if same_weights(pretrained, final):
+    if sha == final_sha:  # the same weights and proposer rule: they drive alike
         notes.append("the final actor is the pretrained actor: driven once")
         return final_records, sha
     shared = pre_path.parent / out_name
@@ -253,17 +252,16 @@ def evaluate_run(run: Path, episodes: int = EVALUATION_EPISODES, seed: int = EVA
     try:
         steps = steps or cfg.l_testing_episodes
         eval_set = evaluation_set(episodes, seed)
-        reference = str(getattr(cfg, "reference", "bot"))
         notes: list[str] = []
         records: dict[str, list[EpisodeRecord] | None] = {
             "actor": drive_actor(final, eval_set, steps, track, video, pool)}
         pre_path = pretrained_checkpoint(run, cfg)
+        final_sha = actor_fingerprint(final)
         records["pretrained"], pre_sha = _pretrained_records(
-            run, final, pre_path, records["actor"], eval_set, steps, track, threads, out_name,
-            pool, notes)
+            run, final, final_sha, pre_path, records["actor"], eval_set, steps, track, threads,
+            out_name, pool, notes)
         records["bot"] = pool.bot(cfg, eval_set, steps, track)
-        records["reference"] = (records["bot"] if reference == "bot" else
-                                drive_reference(cfg, eval_set, steps, track, reference, pool))
+        records["reference"] = pool.reference(cfg, eval_set, steps, track)
     finally:
         torch.set_num_threads(before)
         if own:
@@ -274,7 +272,7 @@ def evaluate_run(run: Path, episodes: int = EVALUATION_EPISODES, seed: int = EVA
         run=str(run), method=method or cfg.method, stage=final.stage, epoch=final.epoch,
         samples=final.epoch * per_round,
         pretrained_from=None if pre_path is None else str(pre_path),
-        actor_sha256=actor_fingerprint(final), pretrained_sha256=pre_sha)
+        actor_sha256=final_sha, pretrained_sha256=pre_sha)
     write_json(run / out_name, result)
     return result
 

@@ -165,7 +165,7 @@ def evaluate_sac(run: Path, cfg: Any, episodes: int, seed: int, steps: int | Non
     import torch
     from stable_baselines3 import SAC
 
-    from regq_agent.racing.actors import EnvPool, drive_reference
+    from regq_agent.racing.actors import EnvPool
     from regq_agent.racing.evaluate import evaluation_record
     from regq_agent.stats import BOOTSTRAP_REPS
     from regq_envs.racing.evaluation import evaluation_set
@@ -183,9 +183,7 @@ def evaluate_sac(run: Path, cfg: Any, episodes: int, seed: int, steps: int | Non
             [e.seed for e in eval_set], steps, desc="SAC on the evaluation set",
             options=[e.options for e in eval_set]), "pretrained": None}
         records["bot"] = pool.bot(cfg, eval_set, steps, track)
-        reference = str(getattr(cfg, "reference", "bot"))
-        records["reference"] = (records["bot"] if reference == "bot" else
-                                drive_reference(cfg, eval_set, steps, track, reference, pool))
+        records["reference"] = pool.reference(cfg, eval_set, steps, track)
     finally:
         if own:
             pool.close()
