@@ -22,7 +22,7 @@ def _stuck_within_one_window(pedal: float) -> bool:
     env = gym.make("RegQRacing-v0", control="steer_pedals", obs_type="state")
     env.reset(seed=0)
     stuck = False
-    for _ in range(launch.STUCK_WINDOW_STEPS + 1):
+    for _ in range(env.unwrapped.stuck_steps + 1):
         *_, info = env.step(np.array([0.0, pedal], dtype=np.float32))
         stuck = stuck or info["recovery_cause"] == "stuck"
     return stuck
@@ -35,6 +35,12 @@ def test_the_launch_pedal_is_the_edge_between_stuck_and_away():
     assert _stuck_within_one_window(pedal - 0.01)
     assert _stuck_within_one_window(0.0)
     assert launch.launch_pedal(TINY) is None  # steer: the bot works the pedals
+
+
+def test_the_stuck_window_in_steps_follows_the_env_option():
+    assert gym.make("RegQRacing-v0", obs_type="state").unwrapped.stuck_steps == 60
+    env = gym.make("RegQRacing-v0", obs_type="state", stuck_window_s=1.5)
+    assert env.unwrapped.stuck_steps == 30
 
 
 def test_dataset_at_rest_reads_the_labels_of_slow_samples(tmp_path):

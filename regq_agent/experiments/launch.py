@@ -63,8 +63,6 @@ COLUMNS = ("run", "checkpoint", "run_seed", "epoch", "reference", "control", "ep
 
 #: Speed below which a dataset sample counts as at rest, m/s (the stuck test's threshold).
 REST_SPEED_MPS = 1.0
-#: Steps of the env's stuck test at its default ``stuck_window_s`` (3 s of 0.05 s steps).
-STUCK_WINDOW_STEPS = 60
 
 
 class _Tally:
@@ -107,8 +105,8 @@ def launch_pedal(cfg: Any, grid: float = 0.01) -> float | None:
 
     if str(getattr(cfg, "control", "steer")) != "steer_pedals":
         return None
-    window = STUCK_WINDOW_STEPS
-    env = make_env(cfg, steps=window + 1)
+    env = make_env(cfg, steps=10**6)
+    window = int(env.unwrapped.stuck_steps)
     try:
         for k in range(1, round(1 / grid) + 1):
             pedal = k * grid

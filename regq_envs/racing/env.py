@@ -184,7 +184,8 @@ class RegQRacing(gym.Env[NDArray[Any], NDArray[np.float32]]):
         self.render_mode = render_mode
         self.physics_substeps = physics_substeps
         self._dt_sub = CONTROL_DT_S / physics_substeps
-        self._stuck_len = max(1, round(stuck_window_s / CONTROL_DT_S))
+        #: steps of the stuck test's window (``stuck_window_s`` over the 0.05 s control step)
+        self.stuck_steps = max(1, round(stuck_window_s / CONTROL_DT_S))
         self._stuck_speed = float(stuck_speed_mps)
         self.reference_name = reference
         self.reward_mode = reward
@@ -244,7 +245,7 @@ class RegQRacing(gym.Env[NDArray[Any], NDArray[np.float32]]):
         self._last_lap_time: float | None = None
         self._time_s = 0.0
         self._recoveries = 0
-        self._speeds: deque[float] = deque(maxlen=self._stuck_len)
+        self._speeds: deque[float] = deque(maxlen=self.stuck_steps)
         self._speed_sum = 0.0
         self._wrong_way_steps = 0
         self._bot_pedal = 0.0
@@ -306,15 +307,15 @@ class RegQRacing(gym.Env[NDArray[Any], NDArray[np.float32]]):
         wrong_way = False
         if cause is None:
             self._advance_progress(x, y)
-            if len(self._speeds) == self._stuck_len:
+            if len(self._speeds) == self.stuck_steps:
                 self._speed_sum -= self._speeds[0]
             self._speeds.append(speed)
             self._speed_sum += speed
             along = pose[3] * self._tx[self._index] + pose[4] * self._ty[self._index]
             wrong_way = along < -WRONG_WAY_SPEED_MPS
             self._wrong_way_steps = self._wrong_way_steps + 1 if wrong_way else 0
-            if (len(self._speeds) == self._stuck_len
-                    and self._speed_sum < self._stuck_speed * self._stuck_len):
+            if (len(self._speeds) == self.stuck_steps
+                    and self._speed_sum < self._stuck_speed * self.stuck_steps):
                 cause = "stuck"
             elif self._wrong_way_len is not None and self._wrong_way_steps >= self._wrong_way_len:
                 cause = "wrong_way"
