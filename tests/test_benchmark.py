@@ -67,6 +67,9 @@ def test_each_runs_row_pairs_it_with_its_pretrained_actor_and_its_seeds_dagger(b
     # 82 87 92 97 % of the bot: the IQM is the middle two's mean
     assert regq0["pct_bot"] == pytest.approx((87 + 92) / 2)
     assert regq0["pct_reference"] == regq0["pct_bot"]  # the reference is the bot
+    # 92 82 97 87 % against the reference's 100 on every episode: -8 -18 -3 -13, IQM -10.5
+    assert regq0["gain_vs_reference"] == pytest.approx(-10.5)
+    assert regq0["gain_vs_reference_lo"] <= -10.5 <= regq0["gain_vs_reference_hi"]
     assert regq0["mean_return"] == pytest.approx(np.mean(_points([92, 82, 97, 87])), abs=0.01)
     assert (regq0["epoch"], regq0["samples"], regq0["track"]) == (4, 60_000, "default")
     dagger0 = rows[0]

@@ -15,7 +15,9 @@ only in their seed gives a summary row over the seeds. Columns (:data:`COLUMNS`)
 - ``gain_vs_pretrained`` (``_lo``, ``_hi``): the IQM of the paired per-episode difference from
   the run's pretrained actor, in points of the bot's return, with its 95% CI;
 - ``gain_vs_dagger`` (``_lo``, ``_hi``): the same against the ``dagger`` run of the same
-  seed, reference, control, track and evaluation set (at the same epoch where there is one).
+  seed, reference, control, track and evaluation set (at the same epoch where there is one);
+- ``gain_vs_reference`` (``_lo``, ``_hi``): the same against the run's reference driving the
+  same episode (positive: the actor ends above the actor whose labels it learnt from).
 
 A run's row is over its K episodes (its CI resamples episodes); a summary row is over
 ``seeds x K`` with rliable's stratified bootstrap (runs resampled within each episode).
@@ -50,7 +52,8 @@ __all__ = ["COLUMNS", "benchmark_rows", "read_evaluations", "summary_rows", "wri
 COLUMNS = ("reference", "control", "method", "seed", "epoch", "samples", "track",
            "mean_return", "pct_bot", "pct_reference",
            "gain_vs_pretrained", "gain_vs_pretrained_lo", "gain_vs_pretrained_hi",
-           "gain_vs_dagger", "gain_vs_dagger_lo", "gain_vs_dagger_hi")
+           "gain_vs_dagger", "gain_vs_dagger_lo", "gain_vs_dagger_hi",
+           "gain_vs_reference", "gain_vs_reference_lo", "gain_vs_reference_hi")
 EVALUATION_FILE = "evaluation.json"  # as regq_agent.racing.evaluate writes it
 #: the files a folder is searched for: ``evaluation.json`` and per-track ``evaluation_<track>.json``
 EVALUATION_GLOB = "evaluation*.json"
@@ -155,6 +158,7 @@ def _row(group: Sequence[dict[str, Any]], evals: Sequence[dict[str, Any]], seed:
         **_gain_columns("gain_vs_dagger",
                         None if dagger is None else paired_gain(actor, dagger, bot), seed,
                         reps),
+        **_gain_columns("gain_vs_reference", paired_gain(actor, ref, bot), seed, reps),
     }
 
 

@@ -448,7 +448,7 @@ def main(argv: list[str] | None = None) -> int:
     for r in rows:
         line = (f"{r['reference']:8s} {r['method']:12s} {r['track']:10s} "
                 f"{r['pct_bot']:6.1f}% of the bot")
-        for name in ("gain_vs_pretrained", "gain_vs_dagger"):
+        for name in ("gain_vs_pretrained", "gain_vs_dagger", "gain_vs_reference"):
             if r.get(name) is not None:
                 line += (f"; {name} {r[name]:+.1f} "
                          f"[{r[name + '_lo']:+.1f}, {r[name + '_hi']:+.1f}]")
