@@ -184,8 +184,7 @@ class RegQRacing(gym.Env[NDArray[Any], NDArray[np.float32]]):
         self.render_mode = render_mode
         self.physics_substeps = physics_substeps
         self._dt_sub = CONTROL_DT_S / physics_substeps
-        #: steps of the stuck test's window (``stuck_window_s`` over the 0.05 s control step)
-        self.stuck_steps = max(1, round(stuck_window_s / CONTROL_DT_S))
+        self.stuck_steps = max(1, round(stuck_window_s / CONTROL_DT_S))  #: stuck-test window, steps
         self._stuck_speed = float(stuck_speed_mps)
         self.reference_name = reference
         self.reward_mode = reward
