@@ -141,3 +141,24 @@ def test_the_curves_yardstick_is_the_default_bot_on_the_trials_own_protocol(tmp_
         assert mx.default_bot_mean(cfg, tmp_path) == mean
     # another protocol (a longer episode) is driven again
     assert mx.default_bot_mean(cfg.replace(l_testing_episodes=20), tmp_path) != mean
+
+
+
+def test_the_reference_line_on_the_curves_protocol_is_its_baseline_round(tmp_path, monkeypatch):
+    cell = tmp_path / "novice-steer_pedals"
+    bot_means = {}
+    for seed, novice, bot in ((0, [60.0, 80.0], 100.0), (1, [90.0, 90.0], 120.0)):
+        run = cell / f"seed{seed}" / "peer_dagger"
+        run.mkdir(parents=True)
+        (run / "config.json").write_text(json.dumps(TINY.replace(seed=seed).to_dict()))
+        with (run / "metrics.csv").open("w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(["epoch", "episode", "seed", "total_reward", "steps", "recoveries", "laps"])
+            for k, r in enumerate(novice):
+                w.writerow([-1, k, k, r, 10, 0, 0])
+            w.writerow([0, 0, 5, 1.0, 10, 0, 0])  # a test round, not the baseline
+        bot_means[run.parent] = bot
+    monkeypatch.setattr(mx, "default_bot_mean", lambda cfg, seed_dir: bot_means[seed_dir])
+    # seed 0: 70 of 100; seed 1: 90 of 120
+    assert mx.reference_on_tests(cell) == pytest.approx([70.0, 75.0])
+    assert mx.reference_on_tests(tmp_path / "empty") == []

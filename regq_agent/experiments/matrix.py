@@ -40,8 +40,8 @@ reference, ``<results>_<R>-<control>.png``, shows % of the default bot against s
 the trials' test rounds (Algorithm 1's own test episodes; their baseline round is the
 reference's, so the default bot is driven on the same seeds once per seed and cached in
 ``seed<S>/default_bot.json``): the IQM over seeds x episodes with its CI band, one line per
-method and the SAC floor's from its own evaluations, and the reference's level on the
-evaluation set as a line.
+method and the SAC floor's from its own evaluations, and the reference's level as lines: on
+the same test episodes and on the evaluation set.
 """
 
 from __future__ import annotations
@@ -76,8 +76,8 @@ from regq_envs.atomic import write_json
 from regq_envs.racing.evaluation import EVALUATION_EPISODES, EVALUATION_SEED
 
 __all__ = ["DEFAULT_BOT_FILE", "SMALL_FILES", "cell_dir", "default_bot_mean", "evaluate_trial",
-           "evaluation_name", "matrix", "plot_reference", "run_matrix_trial", "tables",
-           "trial_done"]
+           "evaluation_name", "matrix", "plot_reference", "reference_on_tests",
+           "run_matrix_trial", "tables", "trial_done"]
 
 #: The benchmark's env: wrong-way driving is recovered and earns nothing.
 ENV_ID = "RegQRacing-v1"
@@ -328,6 +328,25 @@ def _round_scores(run: Path, cfg: RacingConfig) -> dict[int, list[float]]:
     return rounds
 
 
+def reference_on_tests(cell: Path) -> list[float]:
+    """Per seed under ``cell``, the mean of its trials' baseline round (``metrics.csv``'s
+    epoch -1: the run's reference on the test episodes' seeds) as % of the default bot's
+    mean on the same seeds: the reference's level on the curves' own protocol. One trial per
+    seed gives it (every trial of a seed drives the same baseline)."""
+    levels = []
+    for seed_dir in sorted(cell.glob("seed*")):
+        run = next((r for r in sorted(seed_dir.glob("peer_*")) if (r / "metrics.csv").exists()),
+                   None)
+        if run is None:
+            continue
+        cfg = RacingConfig.from_dict(json.loads((run / "config.json").read_text()))
+        baseline, _ = sw.read_metrics(run)
+        if baseline:
+            levels.append(100 * float(np.mean([r.total_reward for r in baseline]))
+                          / default_bot_mean(cfg, seed_dir))
+    return levels
+
+
 Curves = dict[str, dict[int, list[list[float]]]]
 
 
@@ -362,7 +381,8 @@ def plot_reference(cell: Path, path: Path, reps: int = BOOTSTRAP_REPS) -> Path |
     """% of the default bot against samples for one reference's trials under ``cell``
     (``seed<S>/peer_<method>/metrics.csv``, and the SAC floor's ``seed<S>/sac/eval.csv``):
     the IQM over seeds x test episodes with its 95% CI band per method, and the reference's
-    own level on the evaluation set as a line."""
+    own level as lines: on the same test episodes (:func:`reference_on_tests`) and on the
+    evaluation set."""
     from regq_agent.experiments.plots import _save, plt
 
     curves = {**_trial_curves(cell), **_sac_curves(cell)}
@@ -387,9 +407,14 @@ def plot_reference(cell: Path, path: Path, reps: int = BOOTSTRAP_REPS) -> Path |
     levels = [np.mean(np.array(e["returns"]["reference"]) / np.array(e["returns"]["bot"]))
               for e in (read_evaluations([cell]) if any(cell.rglob("evaluation*.json")) else [])
               if e["track"] == track and e["returns"].get("reference") is not None]
+    name = cell.name.split("-")[0]
+    on_tests = reference_on_tests(cell)
+    if on_tests:
+        ax.axhline(float(np.mean(on_tests)), color="k", ls="--", lw=1,
+                   label=f"reference ({name}), the same test episodes")
     if levels:
-        ax.axhline(100 * float(np.mean(levels)), color="k", ls="--", lw=1,
-                   label=f"reference ({cell.name.split('-')[0]}), evaluation set")
+        ax.axhline(100 * float(np.mean(levels)), color="0.5", ls=":", lw=1,
+                   label=f"reference ({name}), evaluation set")
     ax.set_xlabel("env samples after pretraining (SAC: from scratch)")
     ax.set_ylabel("% of the default bot's return")
     ax.set_title(f"{cell.name}: IQM over seeds x test episodes, 95% CI")
