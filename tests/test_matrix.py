@@ -143,7 +143,6 @@ def test_the_curves_yardstick_is_the_default_bot_on_the_trials_own_protocol(tmp_
     assert mx.default_bot_mean(cfg.replace(l_testing_episodes=20), tmp_path) != mean
 
 
-
 def test_the_reference_line_on_the_curves_protocol_is_its_baseline_round(tmp_path, monkeypatch):
     cell = tmp_path / "novice-steer_pedals"
     bot_means = {}
