@@ -25,6 +25,7 @@ import math
 import os
 from collections.abc import Callable, Hashable
 from dataclasses import dataclass, field
+from fractions import Fraction
 from pathlib import Path
 from typing import TypeVar
 
@@ -46,6 +47,19 @@ class TrackError(ValueError):
     """A track file or track description that cannot be driven on."""
 
 
+def _length(v: FloatArray) -> float:
+    """Length of the 2-vector ``v`` (m), as ``sqrt(fma(y, y, x * x))`` with the fused
+    multiply-add exact (rational arithmetic, one rounding).
+
+    ``np.linalg.norm`` of a 1-d array goes through BLAS ``ddot``, whose last bit depends on
+    the kernel OpenBLAS picks for the host's CPU (its AVX-512 kernel gives this formula, its
+    AVX2 one ``sqrt(x * x + y * y)``), so the spline, hence every trajectory, would depend on
+    the machine. This is the AVX-512 kernel's value, the one the shipped tracks' recorded
+    trajectories were made with, on every CPU."""
+    x, y = float(v[0]), float(v[1])
+    return math.sqrt(float(Fraction(y) * Fraction(y) + Fraction(x * x)))
+
+
 def _catmull_rom_closed(points: FloatArray, values: FloatArray) -> tuple[FloatArray, FloatArray]:
     """Densely sample a closed centripetal Catmull-Rom spline through ``points`` (N, 2).
 
@@ -58,10 +72,10 @@ def _catmull_rom_closed(points: FloatArray, values: FloatArray) -> tuple[FloatAr
         p0, p1, p2, p3 = (points[(i + k) % n] for k in (-1, 0, 1, 2))
         # centripetal knots avoid cusps and self-loops inside a segment
         t0 = 0.0
-        t1 = t0 + max(np.linalg.norm(p1 - p0), 1e-6) ** 0.5
-        t2 = t1 + max(np.linalg.norm(p2 - p1), 1e-6) ** 0.5
-        t3 = t2 + max(np.linalg.norm(p3 - p2), 1e-6) ** 0.5
-        seg_len = float(np.linalg.norm(p2 - p1))
+        t1 = t0 + max(_length(p1 - p0), 1e-6) ** 0.5
+        t2 = t1 + max(_length(p2 - p1), 1e-6) ** 0.5
+        t3 = t2 + max(_length(p3 - p2), 1e-6) ** 0.5
+        seg_len = _length(p2 - p1)
         m = max(4, math.ceil(seg_len / 0.5))
         t = np.linspace(t1, t2, m, endpoint=False)[:, None]
         a1 = (t1 - t) / (t1 - t0) * p0 + (t - t0) / (t1 - t0) * p1
