@@ -119,3 +119,37 @@ def test_car_file_validation(tmp_path):
         CarSpec.load(write(tmp_path, missing))
     with pytest.raises(ValueError, match="readable JSON"):
         CarSpec.load(write(tmp_path, "]["))
+
+
+_TRACK_DIGEST = (
+    "import hashlib; from regq_envs.racing.track import Track; "
+    "t = Track.load('default'); "
+    "print(hashlib.sha256(t.xy.tobytes() + t.width.tobytes()).hexdigest())"
+)
+
+
+def test_a_track_is_the_same_on_every_blas_kernel():
+    """OpenBLAS picks its kernels by CPU; its AVX2 and AVX-512 ``ddot`` differ in the last bit
+    for a 2-vector's norm, which once made the spline (and every trajectory) depend on the
+    host. Each kernel, forced through ``OPENBLAS_CORETYPE``, must build the same track."""
+    import os
+    import subprocess
+    import sys
+
+    digests = set()
+    for core in ("Prescott", "Haswell", "SkylakeX"):
+        env = {**os.environ, "OPENBLAS_CORETYPE": core}
+        out = subprocess.run([sys.executable, "-c", _TRACK_DIGEST], env=env, check=True,
+                             capture_output=True, text=True, timeout=120)
+        digests.add(out.stdout.strip())
+    assert len(digests) == 1
+
+
+def test_segment_length_is_the_fused_square_sum():
+    from regq_envs.racing.track import _length
+
+    assert _length(np.array([3.0, 4.0])) == 5.0
+    # 6.5**2 is exact; 7.9**2 is not, and its one rounding inside the fma lands one ulp above
+    # the two roundings of 6.5 * 6.5 + 7.9 * 7.9 (= 104.66)
+    assert 6.5 * 6.5 + 7.9 * 7.9 == 104.66
+    assert _length(np.array([6.5, 7.9])) == math.sqrt(104.66000000000001)
