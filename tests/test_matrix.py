@@ -81,6 +81,23 @@ def test_a_tiny_matrix_runs_evaluates_copies_and_tabulates_then_skips_what_is_do
     assert new["pretrained_sha256"] == json.loads(before)["actor_sha256"]
     assert [r["pct_bot"] for r in third] == [r["pct_bot"] for r in rows]
 
+    # a new machine of another CPU kind (stood in for by a committed fingerprint that the
+    # re-made weights do not have): the pretrained actor is driven again for the new trial's
+    # pairing, and the committed rows, the ones DAgger was paired with, stay as they are
+    committed = json.loads(before)
+    committed["actor_sha256"] = "f" * 64
+    (cell / "pretrained" / "evaluation_default.json").write_text(json.dumps(committed))
+    kept = (cell / "pretrained" / "evaluation_default.json").read_text()
+    shutil.rmtree(out)
+    shutil.rmtree(cell / "peer_regq")
+    driven.clear()
+    mx.matrix(base, ["novice"], "steer_pedals", ["dagger", "regq"], [0], out, results,
+              tracks=(), episodes=2, eval_steps=15, reps=50)
+    assert driven == ["pretrained", "regq"]
+    assert (cell / "pretrained" / "evaluation_default.json").read_text() == kept
+    remade = json.loads((cell / "peer_regq" / "evaluation_default.json").read_text())
+    assert remade["pretrained_sha256"] == json.loads(before)["actor_sha256"] != "f" * 64
+
 
 @pytest.mark.slow
 def test_the_sac_floor_trains_on_the_trials_env_and_is_evaluated_beside_them(tmp_path):

@@ -29,8 +29,9 @@ A job whose small files are already in ``<results>`` is skipped without pretrain
 committed trial is never run again, even on a new machine with no ``<out>``. Where a seed's
 pretraining is made again (its checkpoint lost with a machine), its committed evaluations are
 reused only if the new weights are bit-identical to the ones that drove them
-(``actor_sha256``); otherwise it is driven again and its rows replaced, while each trial's own
-evaluation keeps the pretrained returns it was paired with (``pretrained_sha256``).
+(``actor_sha256``); otherwise it is driven again for the new trials' pairing, and the committed
+rows, of the actor that the seed's earlier trials started from, are kept. Each trial's own
+evaluation holds the pretrained returns it was paired with (``pretrained_sha256``).
 
 The tables are rebuilt from every evaluation under ``<results>``
 (:mod:`regq_agent.experiments.benchmark`): ``<results>.csv`` (one row per run and track) and
@@ -165,6 +166,18 @@ def _restore_evaluations(dest: Path, run: Path) -> None:
             shutil.copy2(path, run / path.name)
 
 
+def _other_actor(dest: Path, run: Path) -> str | None:
+    """The ``actor_sha256`` of a committed evaluation in ``dest`` that is not the one of the
+    same track's evaluation in ``run`` (a pretraining re-made on another kind of CPU), or
+    None where they agree or one side has none."""
+    for path in sorted(dest.glob("evaluation_*.json")):
+        if (run / path.name).exists():
+            sha = json.loads(path.read_text()).get("actor_sha256")
+            if sha != json.loads((run / path.name).read_text()).get("actor_sha256"):
+                return str(sha)
+    return None
+
+
 def _pretrained_stage(cfg: RacingConfig, cell: Path, tracks: tuple[str, ...], episodes: int,
                       eval_seed: int, eval_steps: int | None, dest_cell: Path) -> None:
     """Step 1 of :func:`run_matrix_trial`: the seed's pretraining (unless done), under a lock
@@ -176,7 +189,13 @@ def _pretrained_stage(cfg: RacingConfig, cell: Path, tracks: tuple[str, ...], ep
         _restore_evaluations(pre_dest, pre)
         evaluate_trial(str(pre), tracks, episodes, eval_seed, eval_steps, PRETRAINED,
                        cfg.torch_threads)
-        _copy_small_files(pre, pre_dest)
+        other = _other_actor(pre_dest, pre)
+        if other:
+            print(f"{pre_dest}: committed rows are of another pretrained actor ({other[:12]}, "
+                  f"the one the seed's earlier trials started from); kept. This machine's "
+                  f"pretraining is paired only with its own trials.")
+        else:
+            _copy_small_files(pre, pre_dest)
 
 
 def _sac_trial(cfg: RacingConfig, cell: Path, tracks: tuple[str, ...], episodes: int,
