@@ -66,16 +66,18 @@ def _catmull_rom_closed(points: FloatArray, values: FloatArray) -> tuple[FloatAr
     ``values`` (N,) are interpolated linearly along each segment. Returns (M, 2) and (M,).
     """
     n = len(points)
+    # chord lengths, once per control point: chord[i] runs from points[i] to points[i + 1]
+    chord = [_length(points[(i + 1) % n] - points[i]) for i in range(n)]
     out_pts: list[FloatArray] = []
     out_vals: list[FloatArray] = []
     for i in range(n):
         p0, p1, p2, p3 = (points[(i + k) % n] for k in (-1, 0, 1, 2))
         # centripetal knots avoid cusps and self-loops inside a segment
         t0 = 0.0
-        t1 = t0 + max(_length(p1 - p0), 1e-6) ** 0.5
-        t2 = t1 + max(_length(p2 - p1), 1e-6) ** 0.5
-        t3 = t2 + max(_length(p3 - p2), 1e-6) ** 0.5
-        seg_len = _length(p2 - p1)
+        t1 = t0 + max(chord[i - 1], 1e-6) ** 0.5
+        t2 = t1 + max(chord[i], 1e-6) ** 0.5
+        t3 = t2 + max(chord[(i + 1) % n], 1e-6) ** 0.5
+        seg_len = chord[i]
         m = max(4, math.ceil(seg_len / 0.5))
         t = np.linspace(t1, t2, m, endpoint=False)[:, None]
         a1 = (t1 - t) / (t1 - t0) * p0 + (t - t0) / (t1 - t0) * p1
