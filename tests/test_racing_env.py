@@ -78,6 +78,34 @@ def test_reset_with_seed_repeats_after_other_episodes():
     assert_same(first, rollout(env, 11, 100))
 
 
+def _touching_a_wall(env: RegQRacing) -> bool:
+    arbiters: list[object] = []
+    env.car.body.each_arbiter(arbiters.append)
+    return bool(arbiters)
+
+
+def test_reset_after_an_episode_ending_in_a_wall_hit_drives_as_a_new_env():
+    # the contact solver leaves a bias velocity on a body that hits a wall at speed; an
+    # episode that ends on that step must not hand it to the next one
+    env = RegQRacing(control="steer_pedals")
+    _, info = env.reset(seed=0)
+    for _ in range(200):
+        _, _, _, _, info = env.step(info["reference_action"])
+    for _ in range(400):  # full lock at speed: the last step is the first one on the wall
+        env.step(np.array([1.0, 1.0], dtype=np.float32))
+        if _touching_a_wall(env):
+            break
+    assert _touching_a_wall(env) and env.car.speed_mps > 10.0
+    new = RegQRacing(control="steer_pedals")
+    infos = [env.reset(seed=3)[1], new.reset(seed=3)[1]]
+    for _ in range(50):
+        poses = []
+        for k, e in enumerate((env, new)):
+            _, _, _, _, infos[k] = e.step(infos[k]["reference_action"])
+            poses.append(e.car.pose())
+        assert poses[0] == poses[1]
+
+
 def test_pickle_roundtrip():
     env = RegQRacing()
     obs, info = env.reset(seed=5)

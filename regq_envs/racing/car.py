@@ -151,14 +151,20 @@ class Car:
         self._drag_n_per_mps2 = 0.5 * s.air_density_kg_m3 * s.drag_area_m2
         self._rolling_n = s.rolling_resistance * s.mass_kg * GRAVITY_MPS2
         self._rolling_grass_n = s.grass_rolling_resistance * s.mass_kg * GRAVITY_MPS2
+        self._cp_space = space._space
+        self._build_body()
+
+    def _build_body(self) -> None:
+        # a new pymunk body and box shape in the space (the C body handle the substep loop
+        # works on is taken here)
+        s = self.spec
         moment = pymunk.moment_for_box(s.mass_kg, (s.length_m, s.width_m))
         self.body = pymunk.Body(s.mass_kg, moment)
         self.shape = pymunk.Poly.create_box(self.body, (s.length_m, s.width_m), radius=0.05)
         self.shape.friction = 0.6
         self.shape.elasticity = 0.1
-        space.add(self.body, self.shape)
-        self._cp_body = self.body._body  # the C handles the substep loop works on
-        self._cp_space = space._space
+        self.space.add(self.body, self.shape)
+        self._cp_body = self.body._body
 
     def __getstate__(self) -> dict[str, object]:
         # the C handles do not pickle; pymunk pickles the body and the space themselves
@@ -172,8 +178,19 @@ class Car:
         self._cp_space = self.space._space
 
     # -- state -------------------------------------------------------------------------------
-    def place(self, x_m: float, y_m: float, heading_rad: float) -> None:
-        """Put the car at rest at a pose; forgets all contact history with the walls."""
+    def place(self, x_m: float, y_m: float, heading_rad: float, fresh: bool = False) -> None:
+        """Put the car at rest at a pose; forgets all contact history with the walls.
+
+        ``fresh=False`` (a recovery) keeps the body: a wall contact in the step before leaves
+        the contact solver's bias velocity (chipmunk's ``v_bias``, ``w_bias``, which pymunk does
+        not expose) on it, and the next step's position update still applies it, as it always
+        has within an episode. ``fresh=True`` (an episode's start) builds a new body instead,
+        so that no part of the previous episode reaches the next one: ``reset(seed=s)`` then
+        drives exactly as a new env's does.
+        """
+        if fresh:
+            self.space.remove(self.body, self.shape)
+            self._build_body()
         self.space.remove(self.body, self.shape)
         self.body.position = (x_m, y_m)
         self.body.angle = heading_rad
