@@ -79,6 +79,7 @@ __all__ = [
     "actor_fingerprint",
     "drive_actor",
     "drive_reference",
+    "estimates",
     "evaluate",
     "evaluate_run",
     "load_actor",
@@ -129,7 +130,7 @@ def _returns(records: Sequence[EpisodeRecord]) -> list[float]:
     return [float(r.total_reward) for r in records]
 
 
-def _estimates(returns: dict[str, NDArray[np.float64]], seed: int,
+def estimates(returns: dict[str, NDArray[np.float64]], seed: int,
                reps: int) -> dict[str, dict[str, float | int]]:
     """The evaluation's statistics of per-actor returns ``(runs, K)`` (``pretrained`` may be
     absent): % of the bot and paired gains, each as :class:`~regq_agent.stats.Estimate`."""
@@ -192,7 +193,7 @@ def evaluation_record(cfg: RacingConfig, records: dict[str, list[EpisodeRecord] 
     :func:`evaluate_run`); ``identity``: ``run``, ``method``, ``stage``, ``epoch``, ``samples``
     and the pretrained actor's and fingerprints' fields, which the env's fields join."""
     returns = {k: _returns(v) for k, v in records.items() if v is not None}
-    stats = _estimates({k: np.array([v]) for k, v in returns.items()}, bootstrap_seed, reps)
+    stats = estimates({k: np.array([v]) for k, v in returns.items()}, bootstrap_seed, reps)
     head = {"format": EVALUATION_FORMAT, "run": identity.pop("run"),
             "method": identity.pop("method"), "seed": cfg.seed, "alpha": cfg.alpha,
             "preset": cfg.preset, "reference": str(getattr(cfg, "reference", "bot")),
@@ -307,7 +308,7 @@ def aggregate(evals: Sequence[dict[str, Any]], reps: int = BOOTSTRAP_REPS,
     return {"runs": [e["run"] for e in evals], "seeds": [e["seed"] for e in evals],
             "bootstrap": {"reps": reps, "seed": bootstrap_seed,
                           "over": "episodes" if len(evals) == 1 else "runs, by episode"},
-            "stats": _estimates(returns, bootstrap_seed, reps)}
+            "stats": estimates(returns, bootstrap_seed, reps)}
 
 
 #: The printed lines: statistic, label.
