@@ -68,3 +68,20 @@ def test_a_missing_path_is_one_line_and_exit_2(tmp_path, capsys):
         raise SystemExit(run_command(main, [str(tmp_path / "nope")]))
     assert exc.value.code == 2
     assert "no such file or folder" in capsys.readouterr().err
+
+
+def test_the_tables_name_an_evaluation_whose_driver_rows_differ(capsys):
+    from regq_agent.experiments.benchmark import warn_driver_disagreements
+
+    def ev(run, ref, track="default"):
+        return {"run": run, "reference": "novice", "control": "steer_pedals",
+                "env_id": "RegQRacing-v1", "track": track, "steps": 30,
+                "set": {"seeds": [1, 2], "start_progress": [0.0, 0.5]},
+                "returns": {"reference": ref, "bot": [5.0, 6.0]}}
+
+    same = [ev("a", [1.0, 2.0]), ev("b", [1.0, 2.0]), ev("c", [9.0, 9.0], track="technical")]
+    assert warn_driver_disagreements(same) == []
+    lines = warn_driver_disagreements([*same, ev("d", [1.0, 2.5])])
+    assert len(lines) == 1 and lines[0].startswith("d (default): the novice rows differ from "
+                                                   "a's on episodes [1]")
+    assert lines[0] in capsys.readouterr().out

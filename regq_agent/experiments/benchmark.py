@@ -47,7 +47,8 @@ from regq_agent.stats import (
 )
 from regq_envs.atomic import write_csv
 
-__all__ = ["COLUMNS", "benchmark_rows", "read_evaluations", "summary_rows", "write_table"]
+__all__ = ["COLUMNS", "benchmark_rows", "read_evaluations", "summary_rows",
+           "warn_driver_disagreements", "write_table"]
 
 COLUMNS = ("reference", "control", "method", "seed", "epoch", "samples", "track",
            "mean_return", "pct_bot", "pct_reference",
@@ -160,6 +161,33 @@ def _row(group: Sequence[dict[str, Any]], evals: Sequence[dict[str, Any]], seed:
                         reps),
         **_gain_columns("gain_vs_reference", paired_gain(actor, ref, bot), seed, reps),
     }
+
+
+def warn_driver_disagreements(evals: Sequence[dict[str, Any]]) -> list[str]:
+    """Print and return one line per evaluation whose reference or bot rows differ from
+    those of the first evaluation of the same driver, env, track, steps and set. Runs of one
+    config share those drives, so a difference means an env that did not drive alike
+    (``python -m regq_agent.experiments.recheck`` drives them again). Compares returns only;
+    drives nothing."""
+    seen: dict[str, tuple[str, list[float]]] = {}
+    lines = []
+    for e in evals:
+        for driver in ("reference", "bot"):
+            rows = e["returns"].get(driver)
+            if rows is None:
+                continue
+            name = e["reference"] if driver == "reference" else "bot"
+            key = repr((name, e["control"], e.get("env_id"), e["track"], e["steps"],
+                        e["set"]["seeds"], e["set"]["start_progress"]))
+            first = seen.setdefault(key, (e["run"], rows))
+            episodes = [i for i, (a, b) in enumerate(zip(first[1], rows, strict=True)) if a != b]
+            if episodes:
+                lines.append(f"{e['run']} ({e['track']}): the {name} rows differ from "
+                             f"{first[0]}'s on episodes {episodes}; run python -m "
+                             "regq_agent.experiments.recheck on the results")
+    for line in lines:
+        print(line)
+    return lines
 
 
 def benchmark_rows(evals: Sequence[dict[str, Any]], reps: int = BOOTSTRAP_REPS,

@@ -18,31 +18,29 @@ does, in order:
    with starts spread along the lap, beside the reference, the default bot and the pretrained
    actor on the same episodes) on the training track and each held-out track, into
    ``evaluation_<track>.json``;
-4. its small files (config, metrics, summary, diagnostics, evaluations; no checkpoint) into
-   ``<results>/<R>-<control>/seed<S>/<trial>/``, ready to commit while the rest run.
+4. its small files (no checkpoint) into ``<results>/<R>-<control>/seed<S>/<trial>/``, ready
+   to commit while the rest run.
 
 ``--methods sac`` adds the floor: SB3 SAC from scratch (:mod:`regq_agent.racing.sac`) on the
-trials' env and reward, for their sample count, into ``seed<S>/sac``, evaluated alike (no
-pretrained actor; its rows pair with DAgger's).
+trials' env and reward and sample count, into ``seed<S>/sac``, evaluated alike (its rows pair
+with DAgger's).
 
-A job whose small files are already in ``<results>`` is skipped without pretraining, so a
-committed trial is never run again, even on a new machine with no ``<out>``. Where a seed's
-pretraining is made again (its checkpoint lost with a machine), its committed evaluations are
-reused only if the new weights are bit-identical to the ones that drove them
+A job whose small files are in ``<results>`` is skipped, even on a new machine with no
+``<out>``. A seed's pretraining made again (its checkpoint lost with a machine) reuses its
+committed evaluations only if its weights are bit-identical to the ones that drove them
 (``actor_sha256``); otherwise it is driven again for the new trials' pairing, and the committed
-rows, of the actor that the seed's earlier trials started from, are kept. Each trial's own
-evaluation holds the pretrained returns it was paired with (``pretrained_sha256``).
+rows, of the actor the seed's earlier trials started from, are kept. Each trial's evaluation
+holds the pretrained returns it was paired with (``pretrained_sha256``).
 
 The tables are rebuilt from every evaluation under ``<results>``
-(:mod:`regq_agent.experiments.benchmark`): ``<results>.csv`` (one row per run and track) and
-``<results>_summary.csv`` (IQM over seeds and episodes with stratified-bootstrap 95% CIs, gains
-paired per episode against the pretrained actor and against DAgger). A plot per
-reference, ``<results>_<R>-<control>.png``, shows % of the default bot against samples from
-the trials' test rounds (Algorithm 1's own test episodes; their baseline round is the
-reference's, so the default bot is driven on the same seeds once per seed and cached in
-``seed<S>/default_bot.json``): the IQM over seeds x episodes with its CI band, one line per
-method and the SAC floor's from its own evaluations, and the reference's level as lines: on
-the same test episodes and on the evaluation set.
+(:mod:`regq_agent.experiments.benchmark`; evaluations whose reference or bot rows differ from
+the others' are named): ``<results>.csv`` per run and track, ``<results>_summary.csv`` over
+seeds (IQM, stratified-bootstrap 95% CIs, gains paired per episode against the pretrained actor
+and DAgger), and ``<results>_<R>-<control>.png`` per reference: % of the default bot against
+samples over the trials' test rounds (Algorithm 1's own test episodes; their baseline round is
+the reference's, and the default bot's on the same seeds is cached in
+``seed<S>/default_bot.json``), the IQM with a CI band per method, the SAC floor from its own
+evaluations, and the reference's level on the same test episodes and on the evaluation set.
 """
 
 from __future__ import annotations
@@ -65,6 +63,7 @@ from regq_agent.experiments.benchmark import (
     benchmark_rows,
     read_evaluations,
     summary_rows,
+    warn_driver_disagreements,
     write_table,
 )
 from regq_agent.experiments.trials import run_trials
@@ -302,6 +301,7 @@ def tables(results: Path, reps: int = BOOTSTRAP_REPS) -> list[dict[str, Any]]:
     """The benchmark's tables and plots, rebuilt from every evaluation under ``results``:
     ``<results>.csv``, ``<results>_summary.csv`` and ``<results>_<R>-<control>.png``."""
     evals = read_evaluations([results])
+    warn_driver_disagreements(evals)
     write_table(results.with_suffix(".csv"), benchmark_rows(evals, reps))
     summary = summary_rows(evals, reps)
     write_table(results.with_name(f"{results.name}_summary.csv"), summary)
