@@ -79,7 +79,8 @@ class RegQRacing(gym.Env[NDArray[Any], NDArray[np.float32]]):
     ``self.np_random``. ``reset(options={"start_progress": f})`` starts at the centre-line
     sample at fraction ``f`` in [0, 1) of the lap instead (same jitter); laps and ``progress``
     then count from that point. :func:`regq_envs.racing.evaluation_set` builds a fixed set of
-    such starts spread along the lap.
+    such starts spread along the lap. Each reset puts a new car body in the world, so
+    ``reset(seed=s)`` starts the same episode whatever the env drove before.
 
     ## Episode End
     A continuing task: ``terminated`` is always False (laps do not end it). ``gym.make`` adds a
