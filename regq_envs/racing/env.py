@@ -263,8 +263,7 @@ class RegQRacing(gym.Env[NDArray[Any], NDArray[np.float32]]):
         if self.reference.needs_rng:  # drawn after the jitter, so the bot's episodes are as ever
             self.reference.reset(np.random.default_rng(int(self.np_random.integers(2**63))))
         x, y = self.track.xy[start] + self.track.normal[start] * lateral
-        # a new body: nothing of the previous episode (the solver's bias velocity after a
-        # last-step wall contact) reaches this one
+        # a new body: no contact-solver bias of the previous episode reaches this one
         self.car.place(float(x), float(y), self.track.heading_rad(start) + heading_err,
                        fresh=True)
         self._pose = self.car.pose()
