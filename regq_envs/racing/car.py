@@ -153,17 +153,17 @@ class Car:
         self._rolling_grass_n = s.grass_rolling_resistance * s.mass_kg * GRAVITY_MPS2
         self._cp_space = space._space
         self._build_body()
+        space.add(self.body, self.shape)
 
     def _build_body(self) -> None:
-        # a new pymunk body and box shape in the space (the C body handle the substep loop
-        # works on is taken here)
+        # a new pymunk body and box shape, not yet in the space (the C body handle the substep
+        # loop works on is taken here)
         s = self.spec
         moment = pymunk.moment_for_box(s.mass_kg, (s.length_m, s.width_m))
         self.body = pymunk.Body(s.mass_kg, moment)
         self.shape = pymunk.Poly.create_box(self.body, (s.length_m, s.width_m), radius=0.05)
         self.shape.friction = 0.6
         self.shape.elasticity = 0.1
-        self.space.add(self.body, self.shape)
         self._cp_body = self.body._body
 
     def __getstate__(self) -> dict[str, object]:
@@ -188,10 +188,9 @@ class Car:
         so that no part of the previous episode reaches the next one: ``reset(seed=s)`` then
         drives exactly as a new env's does.
         """
-        if fresh:
-            self.space.remove(self.body, self.shape)
-            self._build_body()
         self.space.remove(self.body, self.shape)
+        if fresh:
+            self._build_body()
         self.body.position = (x_m, y_m)
         self.body.angle = heading_rad
         self.body.velocity = (0.0, 0.0)
