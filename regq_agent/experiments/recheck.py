@@ -29,11 +29,10 @@ from regq_agent.cli import Parser, UsageError, run_command
 from regq_agent.racing.actors import drive_reference
 from regq_agent.racing.config import RacingConfig, from_dict
 from regq_agent.racing.data import run_env_kwargs
-from regq_agent.racing.evaluate import estimates
+from regq_agent.racing.evaluate import estimates, record_rows
 from regq_agent.stats import BOOTSTRAP_REPS
 from regq_envs.atomic import write_json
 from regq_envs.racing.evaluation import evaluation_set
-from regq_envs.rollout import EpisodeRecord
 
 __all__ = ["DRIVERS", "recheck"]
 
@@ -58,13 +57,6 @@ def _key(cfg: RacingConfig, ev: dict[str, Any], driver: str) -> str:
     env["track"] = ev["track"]
     return repr((ev.get("env_id"), sorted(env.items()), ev["steps"], ev["set"]["seeds"],
                  ev["set"]["start_progress"]))
-
-
-def _rows(records: Sequence[EpisodeRecord]) -> dict[str, list[Any]]:
-    return {"returns": [r.total_reward for r in records],
-            "recoveries": [r.recoveries for r in records],
-            "laps": [r.laps for r in records],
-            "recovery_causes": [r.recovery_causes for r in records]}
 
 
 def _differing(ev: dict[str, Any], driver: str, new: dict[str, list[Any]]) -> list[int]:
@@ -125,7 +117,7 @@ def recheck(paths: Sequence[Path], fix: bool = False,
         if [e.options["start_progress"] for e in eval_set] != s["start_progress"]:
             raise UsageError(f"{members[0][0]}: an evaluation set this version does not build")
         reference = ev["reference"] if driver == "reference" else "bot"
-        new = _rows(drive_reference(cfg, eval_set, ev["steps"], ev["track"], reference))
+        new = record_rows(drive_reference(cfg, eval_set, ev["steps"], ev["track"], reference))
         print(f"{driver} ({reference}) on {ev['track']}, {len(members)} files:")
         for f, member in members:
             episodes = _differing(member, driver, new)

@@ -86,6 +86,7 @@ __all__ = [
     "load_policy",
     "noise_floor",
     "pretrained_checkpoint",
+    "record_rows",
 ]
 
 EVALUATION_FILE = "evaluation.json"
@@ -128,6 +129,17 @@ def _cached_actor_records(path: Path, cfg: RacingConfig, eval_set: Sequence[Eval
 
 def _returns(records: Sequence[EpisodeRecord]) -> list[float]:
     return [float(r.total_reward) for r in records]
+
+
+#: The per-episode fields an evaluation keeps of each actor, in the file's order.
+ROW_FIELDS = ("returns", "recoveries", "laps", "recovery_causes")
+
+
+def record_rows(records: Sequence[EpisodeRecord]) -> dict[str, list[Any]]:
+    """One actor's :data:`ROW_FIELDS` over its episodes, as ``evaluation.json`` stores them."""
+    return {"returns": _returns(records), "recoveries": [r.recoveries for r in records],
+            "laps": [r.laps for r in records],
+            "recovery_causes": [r.recovery_causes for r in records]}
 
 
 def estimates(returns: dict[str, NDArray[np.float64]], seed: int,
@@ -192,8 +204,9 @@ def evaluation_record(cfg: RacingConfig, records: dict[str, list[EpisodeRecord] 
     """``evaluation.json``'s content from each actor's records on ``eval_set`` (see
     :func:`evaluate_run`); ``identity``: ``run``, ``method``, ``stage``, ``epoch``, ``samples``
     and the pretrained actor's and fingerprints' fields, which the env's fields join."""
-    returns = {k: _returns(v) for k, v in records.items() if v is not None}
-    stats = estimates({k: np.array([v]) for k, v in returns.items()}, bootstrap_seed, reps)
+    rows = {k: record_rows(v) for k, v in records.items() if v is not None}
+    stats = estimates({k: np.array([v["returns"]]) for k, v in rows.items()}, bootstrap_seed,
+                      reps)
     head = {"format": EVALUATION_FORMAT, "run": identity.pop("run"),
             "method": identity.pop("method"), "seed": cfg.seed, "alpha": cfg.alpha,
             "preset": cfg.preset, "reference": str(getattr(cfg, "reference", "bot")),
@@ -206,13 +219,8 @@ def evaluation_record(cfg: RacingConfig, records: dict[str, list[EpisodeRecord] 
                 "seeds": [e.seed for e in eval_set],
                 "start_progress": [e.options["start_progress"] for e in eval_set]},
         **identity,
-        "returns": {k: None if records.get(k) is None else returns[k] for k in ACTORS},
-        "recoveries": {k: None if (r := records.get(k)) is None else [e.recoveries for e in r]
-                       for k in ACTORS},
-        "laps": {k: None if (r := records.get(k)) is None else [e.laps for e in r]
-                 for k in ACTORS},
-        "recovery_causes": {k: None if (r := records.get(k)) is None
-                            else [e.recovery_causes for e in r] for k in ACTORS},
+        **{field: {k: rows[k][field] if k in rows else None for k in ACTORS}
+           for field in ROW_FIELDS},
         "bootstrap": {"reps": reps, "seed": bootstrap_seed, "over": "episodes"},
         "stats": stats, "notes": notes,
     }
