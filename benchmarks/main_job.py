@@ -79,7 +79,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("racing_flags", nargs=argparse.REMAINDER,
                    help="after --: flags for `python -m regq_agent.run racing`")
     args = p.parse_args(argv)
-    flags = [f for f in args.racing_flags if f != "--"]
+    flags = args.racing_flags[1:] if args.racing_flags[:1] == ["--"] else args.racing_flags
     if (args.out / "config.json").exists() or (args.out / "checkpoint.pt").exists():
         p.error(f"{args.out} holds a run already; time a fresh run in a new --out")
     rec = Recorder(args.name or default_name())
