@@ -28,11 +28,13 @@ of its paper (:data:`RECIPES`, :func:`recipe`):
 * ``ibrl``: Hu, Mirchandani and Sadigh, "Imitation Bootstrapped Reinforcement Learning",
   RSS 2024. A frozen imitation actor proposes an action beside the RL actor; the critic's
   argmax picks between them for acting and for the TD target (:func:`ibrl_select`); the RL
-  actor maximises Q alone. Published recipe (their code's state-based critic, the closer
-  analogue of our frozen feature vector): an ensemble of 10 critics, the TD target's min over a
-  random pair of them, the actor maximising the min over all 10, target networks (tau 0.01),
-  target-policy smoothing (std 0.1 clipped at 0.3) and exploration noise of std 0.1 on the
-  actor's action while collecting data.
+  actor maximises Q alone. Published recipe (their code's critic for image observations, which
+  ours are: twin critics, the min of both in the TD target, in the choice and in the actor's
+  objective), target networks (tau 0.01), target-policy smoothing (std 0.1 clipped at 0.3) and
+  exploration noise of std 0.1 on the actor's action while collecting data. The config's
+  ``ibrl_critics`` (default 2) sets the ensemble's size: 5 or 10 is their code's critic for
+  state observations, the TD target's min over a random pair of members and the actor
+  maximising the min over all of them.
 
 Shapes: ``B`` batch, ``d`` action dimensions; ``q_*`` are ``(B,)``, actions ``(B, d)``.
 
@@ -44,7 +46,7 @@ Shapes: ``B`` batch, ``d`` action dimensions; ``q_*`` are ``(B,)``, actions ``(B
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import torch
 from torch import Tensor
@@ -96,20 +98,26 @@ class Recipe:
 RECIPES: dict[str, Recipe] = {
     "td3bc": Recipe(ensemble=2, target="min_pair", tau=0.005, policy_noise=0.2, noise_clip=0.5,
                     actor_every=2, boundary=False),
-    "ibrl": Recipe(ensemble=10, target="min_pair", tau=0.01, policy_noise=0.1, noise_clip=0.3,
+    "ibrl": Recipe(ensemble=2, target="min_pair", tau=0.01, policy_noise=0.1, noise_clip=0.3,
                    explore_std=0.1, actor_q="min", boundary=False),
     "qfilter": Recipe(tau=0.05, rl_weight=1e-3, bc_weight=1.0, boundary=False),
 }
 
 
-def recipe(method: str, peer_recipe: str, ensemble: int = 1, target: str = "single") -> Recipe:
+def recipe(method: str, peer_recipe: str, ensemble: int = 1, target: str = "single",
+           ibrl_critics: int = 2) -> Recipe:
     """The recipe of ``method``: its published one (``peer_recipe="published"``, for td3bc,
-    ibrl and qfilter), else the paper's critic with the run's ``critic_ensemble`` and
-    ``critic_target`` (regq and dagger always; ``"shared"``: every method)."""
+    ibrl and qfilter; ibrl with ``ibrl_critics`` critics), else the paper's critic with the
+    run's ``critic_ensemble`` and ``critic_target`` (regq and dagger always; ``"shared"``:
+    every method)."""
     if method not in METHODS:
         raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
     if peer_recipe not in PEER_RECIPES:
         raise ValueError(f"peer_recipe must be one of {PEER_RECIPES}, got {peer_recipe!r}")
+    if isinstance(ibrl_critics, bool) or not isinstance(ibrl_critics, int) or ibrl_critics < 2:
+        raise ValueError(f"ibrl_critics must be an int >= 2, got {ibrl_critics!r}")
+    if peer_recipe == "published" and method == "ibrl":
+        return replace(RECIPES["ibrl"], ensemble=ibrl_critics)
     if peer_recipe == "published" and method in RECIPES:
         return RECIPES[method]
     return Recipe(ensemble=ensemble, target=target,

@@ -96,6 +96,7 @@ def test_from_json_rejects_unknown_and_bad():
         {"critic_target": "min_all"},
         {"critic_target": "min_pair"},  # with one critic
         {"peer_recipe": "mine"},
+        {"ibrl_critics": 1},
         {"critic_form": "advantage", "critic_ensemble": 2},
         {"action_repeat": 2, "dataset_in_replay": True},
     ],
@@ -177,6 +178,7 @@ def test_booleans_are_flag_and_no_flag():
         (["--rho-form", "l3"], "rho_form must be one of"),
         (["--critic-target", "min_pair"], "needs critic_ensemble >= 2"),
         (["--horizon-s", "-1"], "horizon_s must be > 0"),
+        (["--method", "ibrl", "--ibrl-critics", "1"], "ibrl_critics must be an int >= 2"),
         (["evaluate", "--run", "no/such/run"], "no such run folder"),
         (["--resume", "--out", "no/such/run"], "no run folder"),
         (["mujoco", "--env", "NoSuchEnv-v0", "--steps", "10"], "NoSuchEnv-v0"),

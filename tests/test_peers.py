@@ -1,5 +1,7 @@
 """The peer methods' learning rules against hand-computed values."""
 
+from dataclasses import replace
+
 import pytest
 import torch
 
@@ -69,7 +71,12 @@ def test_each_published_recipe_holds_its_papers_settings():
             td3.actor_every, td3.actor_q) == (2, "min_pair", 0.005, 0.2, 0.5, 2, "first")
     ibrl = recipe("ibrl", "published")
     assert (ibrl.ensemble, ibrl.target, ibrl.tau, ibrl.explore_std, ibrl.policy_noise,
-            ibrl.noise_clip, ibrl.actor_q) == (10, "min_pair", 0.01, 0.1, 0.1, 0.3, "min")
+            ibrl.noise_clip, ibrl.actor_q) == (2, "min_pair", 0.01, 0.1, 0.1, 0.3, "min")
+    # the state-observation ensemble is one option away, its other settings the same
+    assert recipe("ibrl", "published", ibrl_critics=10) == replace(ibrl, ensemble=10)
+    assert recipe("ibrl", "shared", ibrl_critics=10) == Recipe()
+    with pytest.raises(ValueError, match="ibrl_critics"):
+        recipe("ibrl", "published", ibrl_critics=1)
     qf = recipe("qfilter", "published")
     assert (qf.rl_weight, qf.bc_weight, qf.tau) == (1e-3, 1.0, 0.05)
     assert not any(r.boundary for r in RECIPES.values())  # regq's boundary samples are its own

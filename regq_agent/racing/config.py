@@ -218,6 +218,11 @@ class RacingConfig:
         "single", "the TD target's Q at the next state: 'single' (the paper's) or 'min_pair' "
         "(min over a random pair of the ensemble, as REDQ and IBRL; needs critic_ensemble >= 2)"
     )
+    ibrl_critics: int = _f(
+        2, "IBRL's published critic ensemble: 2 (its code's twin critics for image "
+        "observations, the min of both; the default) or 5-10 (its critics for state "
+        "observations: the TD target's min over a random pair, the actor climbing the min of all)"
+    )
     peer_recipe: str = _f(
         "published", "td3bc, qfilter, ibrl: 'published' (each method's own critic and rules, "
         "regq_agent.peers.RECIPES) or 'shared' (the paper's critic for every method, the old "
@@ -363,6 +368,9 @@ class RacingConfig:
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool) or v < 1:
                 problems.append(f"{name} must be an int >= 1, got {v!r}")
+        if (isinstance(self.ibrl_critics, bool) or not isinstance(self.ibrl_critics, int)
+                or self.ibrl_critics < 2):
+            problems.append(f"ibrl_critics must be an int >= 2, got {self.ibrl_critics!r}")
         if self.critic_form not in CRITIC_FORMS:
             problems.append(f"critic_form must be one of {CRITIC_FORMS}, got "
                             f"{self.critic_form!r}")
@@ -425,7 +433,8 @@ RL_OPTIONS = ("rho_form", "weight_form", "boundary_weight", "critic_warmup_steps
               "actor_dataset_share", "actor_lr_warmup_steps", "rl_soft_update",
               "explore_episodes", "explore_steer_noise", "critic_layer_norm", "method",
               "td3bc_lambda", "rl_keep_best", "horizon_s", "action_repeat", "critic_form",
-              "n_step", "critic_ensemble", "critic_target", "peer_recipe")
+              "n_step", "critic_ensemble", "critic_target", "peer_recipe",
+              "ibrl_critics")
 
 
 def check_compatible(cfg: RacingConfig, other: RacingConfig, source: object,

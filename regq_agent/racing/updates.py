@@ -60,7 +60,8 @@ AnyCritic = Critic | CriticEnsemble | AdvantageCritic
 
 def run_recipe(cfg: RacingConfig) -> Recipe:
     """The critic and rules ``cfg.method`` trains with (:func:`regq_agent.peers.recipe`)."""
-    return recipe(cfg.method, cfg.peer_recipe, cfg.critic_ensemble, cfg.critic_target)
+    return recipe(cfg.method, cfg.peer_recipe, cfg.critic_ensemble, cfg.critic_target,
+                  cfg.ibrl_critics)
 
 
 def paper_critic(cfg: RacingConfig) -> bool:
