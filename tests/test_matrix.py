@@ -7,6 +7,7 @@ import shutil
 import pytest
 
 from regq_agent.experiments import matrix as mx
+from regq_agent.experiments import matrix_curves as mc
 from regq_agent.racing import evaluate
 from regq_agent.run import main
 from tests.conftest import TINY
@@ -128,12 +129,12 @@ def test_the_plot_draws_the_sac_floor_per_sample_count_over_seeds(tmp_path):
             for samples, values in pcts.items():
                 for k, v in enumerate(values):
                     w.writerow([samples, k, seed, v, v])
-    curves = mx._sac_curves(cell)
+    curves = mc._sac_curves(cell)
     assert curves == {"sac (from scratch)": {5: [[10.0, 20.0], [12.0, 22.0]],
                                              10: [[30.0, 40.0]]}}
-    assert mx._sac_curves(tmp_path / "empty") == {}
+    assert mc._sac_curves(tmp_path / "empty") == {}
     png = tmp_path / "plot.png"
-    assert mx.plot_reference(cell, png, reps=50) == png and png.stat().st_size > 0
+    assert mc.plot_reference(cell, png, reps=50) == png and png.stat().st_size > 0
 
 
 def test_the_curves_yardstick_is_the_default_bot_on_the_trials_own_protocol(tmp_path,
@@ -142,12 +143,12 @@ def test_the_curves_yardstick_is_the_default_bot_on_the_trials_own_protocol(tmp_
 
     cfg = TINY.replace(reference="novice", control="steer_pedals", env_id="RegQRacing-v1",
                        n_bot_episodes=2)
-    mean = mx.default_bot_mean(cfg, tmp_path)
+    mean = mc.default_bot_mean(cfg, tmp_path)
     bot = run_bot_episodes(cfg.replace(reference="bot"))
     novice = run_bot_episodes(cfg)  # the trial's own baseline: its reference's
     assert mean == pytest.approx(sum(r.total_reward for r in bot) / 2)
     assert mean != pytest.approx(sum(r.total_reward for r in novice) / 2)
-    cached = json.loads((tmp_path / mx.DEFAULT_BOT_FILE).read_text())
+    cached = json.loads((tmp_path / mc.DEFAULT_BOT_FILE).read_text())
     assert cached["protocol"]["seeds"] == [r.seed for r in bot]
 
     def refuse(*args, **kwargs):
@@ -155,9 +156,9 @@ def test_the_curves_yardstick_is_the_default_bot_on_the_trials_own_protocol(tmp_
 
     with monkeypatch.context() as m:
         m.setattr("regq_agent.racing.data.run_bot_episodes", refuse)
-        assert mx.default_bot_mean(cfg, tmp_path) == mean
+        assert mc.default_bot_mean(cfg, tmp_path) == mean
     # another protocol (a longer episode) is driven again
-    assert mx.default_bot_mean(cfg.replace(l_testing_episodes=20), tmp_path) != mean
+    assert mc.default_bot_mean(cfg.replace(l_testing_episodes=20), tmp_path) != mean
 
 
 def test_the_reference_line_on_the_curves_protocol_is_its_baseline_round(tmp_path, monkeypatch):
@@ -174,7 +175,27 @@ def test_the_reference_line_on_the_curves_protocol_is_its_baseline_round(tmp_pat
                 w.writerow([-1, k, k, r, 10, 0, 0])
             w.writerow([0, 0, 5, 1.0, 10, 0, 0])  # a test round, not the baseline
         bot_means[run.parent] = bot
-    monkeypatch.setattr(mx, "default_bot_mean", lambda cfg, seed_dir: bot_means[seed_dir])
+    monkeypatch.setattr(mc, "default_bot_mean", lambda cfg, seed_dir: bot_means[seed_dir])
     # seed 0: 70 of 100; seed 1: 90 of 120
-    assert mx.reference_on_tests(cell) == pytest.approx([70.0, 75.0])
-    assert mx.reference_on_tests(tmp_path / "empty") == []
+    assert mc.reference_on_tests(cell) == pytest.approx([70.0, 75.0])
+    assert mc.reference_on_tests(tmp_path / "empty") == []
+
+
+def test_a_trial_from_a_re_made_start_is_named_on_the_curves(tmp_path, monkeypatch):
+    cell = tmp_path / "novice-steer_pedals"
+    for seed, start in ((0, "aaa"), (1, "bbb")):  # seed 1's trial started from another actor
+        pre, run = cell / f"seed{seed}" / "pretrained", cell / f"seed{seed}" / "peer_td3bc"
+        pre.mkdir(parents=True)
+        run.mkdir()
+        (pre / "evaluation_default.json").write_text(json.dumps({"actor_sha256": "aaa"}))
+        (run / "evaluation_default.json").write_text(json.dumps({"pretrained_sha256": start}))
+        (run / "config.json").write_text(json.dumps(TINY.replace(seed=seed).to_dict()))
+        with (run / "metrics.csv").open("w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(["epoch", "episode", "seed", "total_reward", "steps", "recoveries", "laps"])
+            w.writerow([0, 0, 5, 50.0, 10, 0, 0])
+    monkeypatch.setattr(mc, "default_bot_mean", lambda cfg, seed_dir: 100.0)
+    assert not mc.remade_start(cell / "seed0" / "peer_td3bc")
+    assert mc.remade_start(cell / "seed1" / "peer_td3bc")
+    assert list(mc._trial_curves(cell)) == ["td3bc (seed 1: from a re-made start)"]
+    assert mc._trial_curves(cell)["td3bc (seed 1: from a re-made start)"] == {0: [[50.0], [50.0]]}

@@ -53,8 +53,6 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from regq_agent.checkpoint import CHECKPOINT
 from regq_agent.cli import Parser, UsageError
 from regq_agent.experiments import compare
@@ -66,12 +64,20 @@ from regq_agent.experiments.benchmark import (
     warn_driver_disagreements,
     write_table,
 )
+from regq_agent.experiments.matrix_curves import (
+    DEFAULT_BOT_FILE,
+    PRETRAINED,
+    SAC,
+    default_bot_mean,
+    plot_reference,
+    reference_on_tests,
+)
 from regq_agent.experiments.trials import run_trials
 from regq_agent.racing.config import CONTROLS, REFERENCES, RacingConfig
 from regq_agent.racing.config_cli import add_config_arguments, config_from_args
 from regq_agent.racing.presets import PRESETS
 from regq_agent.runlock import hold_run
-from regq_agent.stats import BOOTSTRAP_REPS, interval_estimate
+from regq_agent.stats import BOOTSTRAP_REPS
 from regq_envs.atomic import write_json
 from regq_envs.racing.evaluation import EVALUATION_EPISODES, EVALUATION_SEED
 
@@ -86,12 +92,9 @@ DEFAULT_METHODS = ("dagger", "regq", "regq_critic", "td3bc", "qfilter", "ibrl")
 #: A trial's files that are copied to the results folder (no checkpoint, no dataset).
 SMALL_FILES = ("config.json", "metrics.csv", "summary.json", "diagnostics.csv", "done.json",
                "fig3.png", "eval.csv")
-PRETRAINED = "pretrained"
 #: What ``--methods`` takes: the comparison's methods and variants, and ``pretrained`` (each
 #: seed's shared stages and their evaluation alone, which every other job also runs first).
 METHOD_CHOICES = (PRETRAINED, *compare.CHOICES, "sac")
-#: The floor's trial folder and method name: SB3 SAC from pixels and the reward alone.
-SAC = "sac"
 
 
 def cell_dir(out: Path, reference: str, control: str) -> Path:
@@ -308,139 +311,6 @@ def tables(results: Path, reps: int = BOOTSTRAP_REPS) -> list[dict[str, Any]]:
     for cell in sorted(p for p in results.iterdir() if p.is_dir()):
         plot_reference(cell, results.with_name(f"{results.name}_{cell.name}.png"), reps)
     return summary
-
-
-DEFAULT_BOT_FILE = "default_bot.json"
-
-
-def default_bot_mean(cfg: RacingConfig, seed_dir: Path) -> float:
-    """The default bot's mean return on a trial's test-episode protocol (the seeds of its
-    baseline round, its env, track, control and episode length), the yardstick of the curves.
-
-    A trial's own baseline (``metrics.csv``'s epoch -1) is its reference's, which for
-    ``novice`` or ``cautious`` is not the bot. The figure is cached in
-    ``seed_dir/default_bot.json`` with the protocol it was driven on, and driven again only
-    when that protocol differs."""
-    from regq_agent.racing.data import episode_seed, run_bot_episodes
-
-    bot_cfg = cfg.replace(reference="bot")
-    protocol = {"env_id": bot_cfg.env_id, "track": bot_cfg.track, "control": bot_cfg.control,
-                "steer_range": bot_cfg.steer_range, "steps": bot_cfg.l_testing_episodes,
-                "seeds": [episode_seed(bot_cfg, -1, k) for k in range(bot_cfg.n_bot_episodes)]}
-    path = seed_dir / DEFAULT_BOT_FILE
-    if path.exists():
-        cached = json.loads(path.read_text())
-        if cached.get("protocol") == protocol:
-            return float(np.mean(cached["returns"]))
-    returns = [r.total_reward for r in run_bot_episodes(bot_cfg)]
-    write_json(path, {"protocol": protocol, "returns": returns})
-    return float(np.mean(returns))
-
-
-def _round_scores(run: Path, cfg: RacingConfig) -> dict[int, list[float]]:
-    """epoch -> the test round's returns as % of the default bot's, of a trial's metrics."""
-    bot_mean = default_bot_mean(cfg, run.parent)
-    _, tests = sw.read_metrics(run)
-    rounds: dict[int, list[float]] = {}
-    for r in tests:
-        rounds.setdefault(r.epoch, []).append(100 * r.total_reward / bot_mean)
-    return rounds
-
-
-def reference_on_tests(cell: Path) -> list[float]:
-    """Per seed under ``cell``, the mean of its trials' baseline round (``metrics.csv``'s
-    epoch -1: the run's reference on the test episodes' seeds) as % of the default bot's
-    mean on the same seeds: the reference's level on the curves' own protocol. One trial per
-    seed gives it (every trial of a seed drives the same baseline)."""
-    levels = []
-    for seed_dir in sorted(cell.glob("seed*")):
-        run = next((r for r in sorted(seed_dir.glob("peer_*")) if (r / "metrics.csv").exists()),
-                   None)
-        if run is None:
-            continue
-        cfg = RacingConfig.from_dict(json.loads((run / "config.json").read_text()))
-        baseline, _ = sw.read_metrics(run)
-        if baseline:
-            levels.append(100 * float(np.mean([r.total_reward for r in baseline]))
-                          / default_bot_mean(cfg, seed_dir))
-    return levels
-
-
-Curves = dict[str, dict[int, list[list[float]]]]
-
-
-def _trial_curves(cell: Path) -> Curves:
-    """method -> samples after pretraining -> per seed, the test round's % of the default
-    bot (:func:`default_bot_mean`)."""
-    curves: Curves = {}
-    for run in sorted(cell.glob("seed*/peer_*")):
-        if not (run / "metrics.csv").exists():
-            continue
-        method = run.name.removeprefix("peer_")
-        cfg = RacingConfig.from_dict(json.loads((run / "config.json").read_text()))
-        per_round = compare._samples_per_round(cfg)
-        for epoch, pcts in _round_scores(run, cfg).items():
-            curves.setdefault(method, {}).setdefault(epoch * per_round, []).append(pcts)
-    return curves
-
-
-def _sac_curves(cell: Path) -> Curves:
-    """``{"sac": samples -> per seed, the test episodes' % of the bot}`` from each seed's
-    ``sac/eval.csv`` (samples from scratch; empty when no SAC trial is there)."""
-    from regq_agent.racing.sac import read_eval
-
-    by_samples: dict[int, list[list[float]]] = {}
-    for path in sorted(cell.glob(f"seed*/{SAC}/eval.csv")):
-        for samples, pcts in read_eval(path.parent).items():
-            by_samples.setdefault(samples, []).append(pcts)
-    return {f"{SAC} (from scratch)": by_samples} if by_samples else {}
-
-
-def plot_reference(cell: Path, path: Path, reps: int = BOOTSTRAP_REPS) -> Path | None:
-    """% of the default bot against samples for one reference's trials under ``cell``
-    (``seed<S>/peer_<method>/metrics.csv``, and the SAC floor's ``seed<S>/sac/eval.csv``):
-    the IQM over seeds x test episodes with its 95% CI band per method, and the reference's
-    own level as lines: on the same test episodes (:func:`reference_on_tests`) and on the
-    evaluation set."""
-    from regq_agent.experiments.plots import _save, plt
-
-    curves = {**_trial_curves(cell), **_sac_curves(cell)}
-    if not curves:
-        return None
-    configs = sorted(cell.glob(f"seed*/{PRETRAINED}/config.json"))
-    track = RacingConfig.from_dict(json.loads(configs[0].read_text())).track if configs else \
-        RacingConfig().track
-    fig, ax = plt.subplots(figsize=(7, 4.2))
-    for method, by_samples in curves.items():
-        xs, mid, lo, hi = [], [], [], []
-        for samples in sorted(by_samples):
-            seeds = by_samples[samples]
-            k = min(len(s) for s in seeds)
-            est = interval_estimate(np.array([s[:k] for s in seeds]), reps=reps)
-            xs.append(samples)
-            mid.append(est.iqm)
-            lo.append(est.iqm_lo)
-            hi.append(est.iqm_hi)
-        (line,) = ax.plot(xs, mid, marker="o", label=method)
-        ax.fill_between(xs, lo, hi, color=line.get_color(), alpha=0.15)
-    levels = [np.mean(np.array(e["returns"]["reference"]) / np.array(e["returns"]["bot"]))
-              for e in (read_evaluations([cell]) if any(cell.rglob("evaluation*.json")) else [])
-              if e["track"] == track and e["returns"].get("reference") is not None]
-    name = cell.name.split("-")[0]
-    on_tests = reference_on_tests(cell)
-    if on_tests:
-        ax.axhline(float(np.mean(on_tests)), color="k", ls="--", lw=1,
-                   label=f"reference ({name}), the same test episodes")
-    if levels:
-        ax.axhline(100 * float(np.mean(levels)), color="0.5", ls=":", lw=1,
-                   label=f"reference ({name}), evaluation set")
-    ax.set_xlabel("env samples after pretraining (SAC: from scratch)")
-    ax.set_ylabel("% of the default bot's return")
-    ax.set_title(f"{cell.name}: IQM over seeds x test episodes, 95% CI")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    _save(fig, path)
-    return path
 
 
 def main(argv: list[str] | None = None) -> int:
