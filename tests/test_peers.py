@@ -159,7 +159,7 @@ def test_each_method_trains_a_tiny_run(tmp_path, method):
     assert (ck["targets"] is not None) == (method != "dagger")  # published: target networks
     if method == "ibrl":
         assert all(0.0 <= e["ibrl_il_share"] <= 1.0 for e in log)
-        assert len([k for k in ck["critic"] if k.endswith("net.0.weight")]) == 10
+        assert len([k for k in ck["critic"] if k.endswith("net.0.weight")]) == 2  # twin critics
         pre = torch.load(tmp_path / "run" / "pretrained.pt", weights_only=False)
         for k, v in ck["proposer"].items():  # the proposer stays the pretrained actor
             assert torch.equal(v, pre["actor"][k])
