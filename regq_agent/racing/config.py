@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from regq_agent.cli import UsageError, option
-from regq_agent.peers import CRITIC_TARGETS, METHODS, PEER_RECIPES, RECIPES
+from regq_agent.peers import CRITIC_TARGETS, METHODS, PEER_RECIPES, RECIPES, Recipe, recipe
 from regq_agent.precision import PRECISIONS
 
 __all__ = ["RacingConfig", "check_compatible", "from_dict", "to_dict"]
@@ -352,6 +352,12 @@ class RacingConfig:
     def action_dim(self) -> int:
         """``d``, the width of the agent's action: 1 (steer) or 2 ([steer, pedal])."""
         return len(ACTION_NAMES[self.control])
+
+    def recipe(self) -> Recipe:
+        """The critic and rules ``method`` trains with (:func:`regq_agent.peers.recipe` of
+        ``peer_recipe``, ``critic_ensemble``, ``critic_target`` and ``ibrl_critics``)."""
+        return recipe(self.method, self.peer_recipe, self.critic_ensemble, self.critic_target,
+                      self.ibrl_critics)
 
     @property
     def action_names(self) -> tuple[str, ...]:

@@ -19,7 +19,7 @@ from tqdm import tqdm
 
 import regq_agent.racing.diagnostics as diag
 from regq_agent.networks import Actor, Critic
-from regq_agent.peers import ibrl_select, recipe
+from regq_agent.peers import ibrl_select
 from regq_agent.racing.config import ACTION_NAMES, RacingConfig
 from regq_agent.racing.features import FeatureNet
 from regq_agent.racing.replay import FeatureReplayBuffer
@@ -364,8 +364,7 @@ def run_test_episodes(
         for k in range(n_test, n):
             noise[:, k] = action_noise(rng, steps, d, cfg.explore_steer_noise, 0.0,
                                        cfg.dataset_noise_corr_s)
-    std = recipe(cfg.method, cfg.peer_recipe, cfg.critic_ensemble, cfg.critic_target,
-                 cfg.ibrl_critics).explore_std
+    std = cfg.recipe().explore_std
     pre_noise = None
     if std > 0:  # one stream per (seed, epoch), apart from the exploration episodes'
         pre_noise = (np.random.default_rng([cfg.seed, epoch, 2]).standard_normal(

@@ -43,7 +43,6 @@ from regq_agent.peers import (
     dagger_actor_loss,
     pair_min,
     qfilter_actor_loss,
-    recipe,
     smoothed_action,
     td3bc_actor_loss,
 )
@@ -60,8 +59,7 @@ AnyCritic = Critic | CriticEnsemble | AdvantageCritic
 
 def run_recipe(cfg: RacingConfig) -> Recipe:
     """The critic and rules ``cfg.method`` trains with (:func:`regq_agent.peers.recipe`)."""
-    return recipe(cfg.method, cfg.peer_recipe, cfg.critic_ensemble, cfg.critic_target,
-                  cfg.ibrl_critics)
+    return cfg.recipe()
 
 
 def paper_critic(cfg: RacingConfig) -> bool:
