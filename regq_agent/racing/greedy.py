@@ -80,7 +80,6 @@ from regq_agent.racing.updates import (
     make_critic,
     regulariser_distance,
     regulariser_weight,
-    run_recipe,
     update_actor,
     update_critic,
 )
@@ -230,7 +229,7 @@ class Run:
     def start_targets(self, saved: dict[str, Any] | None = None) -> None:
         """A recipe with target networks (``tau < 1``): copy the critic and the acting actor as
         they are now (before the first RL update), or load saved ones."""
-        self.targets = Targets(self.critic, self.acting, run_recipe(self.cfg).tau)
+        self.targets = Targets(self.critic, self.acting, self.cfg.recipe().tau)
         if saved is not None:
             self.targets.load_state_dict(saved)
 
@@ -342,7 +341,7 @@ def _train(cfg: RacingConfig, out: Path, resume: bool, init_from: Path | None) -
     dataset = data or dataset_features(cfg, run.net, out, init_from)
     if cfg.method == "ibrl" and run.proposer is None:
         run.start_proposer()  # before any RL update: the pretrained actor
-    if run_recipe(cfg).tau < 1 and run.targets is None:
+    if cfg.recipe().tau < 1 and run.targets is None:
         run.start_targets()
 
     # ---- 5. greedy epochs: test episodes -> critic updates -> actor updates

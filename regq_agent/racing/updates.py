@@ -51,28 +51,23 @@ from regq_agent.racing.data import LabelledDataset
 from regq_agent.racing.replay import FeatureBatch, FeatureReplayBuffer
 
 __all__ = ["Targets", "actor_batch", "make_critic", "next_actions", "paper_critic",
-           "regulariser_distance", "regulariser_weight", "run_recipe", "update_actor",
+           "regulariser_distance", "regulariser_weight", "update_actor",
            "update_critic"]
 
 AnyCritic = Critic | CriticEnsemble | AdvantageCritic
 
 
-def run_recipe(cfg: RacingConfig) -> Recipe:
-    """The critic and rules ``cfg.method`` trains with (:func:`regq_agent.peers.recipe`)."""
-    return cfg.recipe()
-
-
 def paper_critic(cfg: RacingConfig) -> bool:
     """Whether the critic update is eq. (6) as the paper has it: one critic, no target
     network, one-step TD with ``gamma``, the Q form."""
-    return (run_recipe(cfg) == Recipe() and cfg.horizon_s is None and cfg.action_repeat == 1
+    return (cfg.recipe() == Recipe() and cfg.horizon_s is None and cfg.action_repeat == 1
             and cfg.n_step == 1 and cfg.critic_form == "q")
 
 
 def make_critic(cfg: RacingConfig, action_dim: int) -> AnyCritic:
     """The run's critic: the paper's :class:`Critic`, an :class:`AdvantageCritic`
     (``critic_form``) or a :class:`CriticEnsemble` of the recipe's size."""
-    rec = run_recipe(cfg)
+    rec = cfg.recipe()
     if cfg.critic_form == "advantage":
         return AdvantageCritic(cfg.feature_dim, action_dim, cfg.critic_hidden,
                                cfg.critic_layer_norm, dt=cfg.action_repeat * CONTROL_DT_S)
@@ -302,7 +297,7 @@ def _update_critic_options(
     member (to Q = V + dt A in the advantage form) unless the recipe drops them (the published
     peers). The next actions are computed per batch (no ``precompute``). Returns the mean
     loss."""
-    rec = run_recipe(cfg)
+    rec = cfg.recipe()
     gamma = step_discount(cfg.gamma, cfg.horizon_s)
     length = cfg.n_step * cfg.action_repeat
     weights = span_weights(gamma, cfg.n_step, cfg.action_repeat)
@@ -367,7 +362,7 @@ def update_actor(
         targets: the recipe's target networks; the target actor follows the acting actor
             by ``tau`` after each step.
     """
-    rec = run_recipe(cfg)
+    rec = cfg.recipe()
     n_steps = cfg.n_gd_update_actor // rec.actor_every
     critic.requires_grad_(False)
     need_q_ref = cfg.method == "qfilter" or (
