@@ -72,6 +72,15 @@ from regq_agent.experiments.matrix_curves import (
     plot_reference,
     reference_on_tests,
 )
+from regq_agent.experiments.matrix_status import (
+    DEFAULT_METHODS,
+    PLANNED_EPOCHS,
+    cell_rows,
+    evaluation_name,
+    format_rows,
+    trial_done,
+    write_cells,
+)
 from regq_agent.experiments.trials import run_trials
 from regq_agent.racing.config import CONTROLS, REFERENCES, RacingConfig
 from regq_agent.racing.config_cli import add_config_arguments, config_from_args
@@ -87,8 +96,6 @@ __all__ = ["DEFAULT_BOT_FILE", "SMALL_FILES", "cell_dir", "default_bot_mean", "e
 
 #: The benchmark's env: wrong-way driving is recovered and earns nothing.
 ENV_ID = "RegQRacing-v1"
-#: The methods of a full row (the ``pretrained`` rows come with every seed).
-DEFAULT_METHODS = ("dagger", "regq", "regq_critic", "td3bc", "qfilter", "ibrl")
 #: A trial's files that are copied to the results folder (no checkpoint, no dataset).
 SMALL_FILES = ("config.json", "metrics.csv", "summary.json", "diagnostics.csv", "done.json",
                "fig3.png", "eval.csv")
@@ -100,11 +107,6 @@ METHOD_CHOICES = (PRETRAINED, *compare.CHOICES, "sac")
 def cell_dir(out: Path, reference: str, control: str) -> Path:
     """``<out>/<reference>-<control>``: one reference's trials (or their small files)."""
     return out / f"{reference}-{control}"
-
-
-def evaluation_name(track: str) -> str:
-    """The evaluation file of ``track`` (a name or a track file) in a run folder."""
-    return f"evaluation_{Path(track).stem}.json"
 
 
 def evaluate_trial(run: str, tracks: tuple[str, ...], episodes: int, seed: int,
@@ -134,22 +136,6 @@ def _copy_small_files(run: Path, dest: Path) -> None:
         if path.is_file() and (path.name in SMALL_FILES or (
                 path.name.startswith("evaluation") and path.suffix == ".json")):
             shutil.copy2(path, dest / path.name)
-
-
-def _evaluated(dest: Path, tracks: Sequence[str]) -> bool:
-    return all((dest / evaluation_name(t)).exists() for t in tracks)
-
-
-def trial_done(dest: Path, tracks: Sequence[str], epochs: int | None) -> bool:
-    """Whether the committed small files ``dest`` hold a finished trial: every track's
-    evaluation and (for a method's trial, ``epochs`` given) a summary with its epochs tested."""
-    if not _evaluated(dest, tracks):
-        return False
-    if epochs is None:
-        return True
-    summary = dest / "summary.json"
-    return summary.exists() and json.loads(summary.read_text()).get(
-        "epochs_tested", 0) >= epochs + 1
 
 
 def _restore_evaluations(dest: Path, run: Path) -> None:
@@ -302,7 +288,9 @@ def matrix(base: RacingConfig, references: Sequence[str], control: str,
 
 def tables(results: Path, reps: int = BOOTSTRAP_REPS) -> list[dict[str, Any]]:
     """The benchmark's tables and plots, rebuilt from every evaluation under ``results``:
-    ``<results>.csv``, ``<results>_summary.csv`` and ``<results>_<R>-<control>.png``."""
+    ``<results>.csv``, ``<results>_summary.csv``, ``<results>_<R>-<control>.png`` and the
+    plan's done and missing trials, ``<results>_cells.csv``
+    (:mod:`regq_agent.experiments.matrix_status`)."""
     evals = read_evaluations([results])
     warn_driver_disagreements(evals)
     write_table(results.with_suffix(".csv"), benchmark_rows(evals, reps))
@@ -310,6 +298,7 @@ def tables(results: Path, reps: int = BOOTSTRAP_REPS) -> list[dict[str, Any]]:
     write_table(results.with_name(f"{results.name}_summary.csv"), summary)
     for cell in sorted(p for p in results.iterdir() if p.is_dir()):
         plot_reference(cell, results.with_name(f"{results.name}_{cell.name}.png"), reps)
+    write_cells(results, cell_rows(results))
     return summary
 
 
@@ -343,14 +332,22 @@ def main(argv: list[str] | None = None) -> int:
                         help="run trials as Ray tasks ('auto', an address, or 'local')")
     parser.add_argument("--tables-only", action="store_true",
                         help="only rebuild the tables and plots from --results")
+    parser.add_argument("--status", action="store_true",
+                        help="only print the plan's done and missing trials in --results "
+                             "(a method's trial done at --epochs, default "
+                             f"{PLANNED_EPOCHS}), with their measured cost in minutes")
     add_config_arguments(parser, RacingConfig,
                          skip=("preset", "seed", "method", "reference", "control", "env_id"))
     args = parser.parse_args(argv)
     if args.eval_episodes < 1:
         raise UsageError(f"--eval-episodes must be >= 1, got {args.eval_episodes}")
+    if (args.tables_only or args.status) and not args.results.is_dir():
+        raise UsageError(f"--results {args.results}: no such folder")
+    if args.status:
+        print(format_rows(cell_rows(args.results,
+                                    epochs=vars(args).get("epochs", PLANNED_EPOCHS))))
+        return 0
     if args.tables_only:
-        if not args.results.is_dir():
-            raise UsageError(f"--results {args.results}: no such folder")
         rows = tables(args.results)
     else:
         base = config_from_args(args)
