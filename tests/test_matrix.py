@@ -114,6 +114,8 @@ def test_the_sac_floor_trains_on_the_trials_env_and_is_evaluated_beside_them(tmp
     assert ev["returns"]["pretrained"] is None and len(ev["returns"]["actor"]) == 2
     assert ev["samples"] == base.epochs * base.n_testing_episodes * base.l_testing_episodes
     assert (sac / "eval.csv").exists() and not (sac / "model.zip").exists()
+    assert ev["wall_s"] > 0
+    assert json.loads((sac / "summary.json").read_text())["timings_s"]["train"] > 0
     row = next(r for r in rows if r["method"] == "sac")
     assert row.get("gain_vs_pretrained") is None and row["gain_vs_dagger"] is not None
 

@@ -8,11 +8,13 @@ from regq_agent.run import main
 
 
 def _trial(results, reference, control, seed, folder, timings=None, epochs_tested=5,
-           tracks=ms.TRACKS, machine="AMD EPYC"):
+           tracks=ms.TRACKS, machine="AMD EPYC", wall_s=None):
     dest = results / f"{reference}-{control}" / f"seed{seed}" / folder
     dest.mkdir(parents=True)
     for track in tracks:
-        (dest / ms.evaluation_name(track)).write_text(json.dumps({"machine": machine}))
+        record = {"machine": machine} if wall_s is None else {"machine": machine,
+                                                               "wall_s": wall_s}
+        (dest / ms.evaluation_name(track)).write_text(json.dumps(record))
     if timings is not None:
         (dest / "summary.json").write_text(json.dumps({"epochs_tested": epochs_tested,
                                                        "timings_s": timings}))
@@ -44,13 +46,36 @@ def test_done_and_missing_trials_with_the_median_cost_of_their_method(tmp_path):
     assert dagger["minutes_each"] == 20.0 and dagger["missing_minutes"] == 20.0
     sac = rows["novice", "sac"]
     assert (sac["seeds_done"], sac["minutes_each"], sac["missing_minutes"]) == ("0", "", "")
+    assert dagger["eval_minutes_each"] == ""  # these evaluations record no wall_s
     # another control's row borrows the method's cost from the control that has one
     assert rows["bot", "dagger"]["missing_minutes"] == 60.0
     assert rows["bot", "pretrained"]["missing_minutes"] == 45.0
     text = ms.format_rows(list(rows.values()))
     # 1 DAgger + 2 SAC + 3 + 3 on the bot row; 20 + 60 + 45 timed minutes
-    assert text.splitlines()[-1] == ("9 trials missing: 2.1 core-hours of timed stages, "
-                                     "and untimed: novice/sac")
+    assert text.splitlines()[-1] == ("9 trials missing: 2.1 core-hours of timed stages and "
+                                     "evaluations, and untimed: novice/sac")
+
+
+def test_the_sac_floor_and_the_evaluations_are_timed_where_their_files_record_it(tmp_path):
+    results = tmp_path / "bench"
+    # three tracks of 60 s each: 3 minutes of evaluation per trial
+    _trial(results, "novice", "steer_pedals", 0, "sac", {"train": 1800.0}, wall_s=60.0)
+    _trial(results, "novice", "steer_pedals", 1, "sac", {"train": 3000.0}, wall_s=120.0)
+    _trial(results, "novice", "steer_pedals", 0, "peer_dagger", {"epochs": 600.0})
+    # one track without wall_s: the trial's evaluations are untimed
+    _trial(results, "novice", "steer_pedals", 1, "peer_dagger", {"epochs": 600.0},
+           tracks=("default",), wall_s=30.0)
+    dest = results / "novice-steer_pedals" / "seed1" / "peer_dagger"
+    for track in ms.TRACKS[1:]:
+        (dest / ms.evaluation_name(track)).write_text(json.dumps({"machine": "AMD EPYC"}))
+    assert ms.evaluation_cost_s(results / "novice-steer_pedals" / "seed0" / "sac") == 180.0
+    assert ms.evaluation_cost_s(dest) is None
+    plan = (ms.Cell("novice", "steer_pedals", ("dagger", "sac")),)
+    rows = {r["method"]: r for r in ms.cell_rows(results, plan, epochs=4)}
+    sac = rows["sac"]
+    assert (sac["minutes_each"], sac["eval_minutes_each"]) == (40.0, 4.5)
+    assert sac["missing_minutes"] == 44.5  # seed 2: the medians of training and evaluation
+    assert (rows["dagger"]["eval_minutes_each"], rows["dagger"]["missing_minutes"]) == ("", 10.0)
 
 
 def test_the_trials_epoch_count_decides_done(tmp_path):

@@ -63,11 +63,15 @@ def test_sb3_sac_baseline_runs_and_resumes(tmp_path, capsys):
     with (out / "eval.csv").open() as f:
         rows = list(csv.DictReader(f))
     assert [int(r["samples"]) for r in rows] == [20, 40]
+    first = json.loads((out / "summary.json").read_text())["timings_s"]["train"]
+    assert first > 0 and json.loads((out / "timings.json").read_text())["train"] == first
     assert main([*args[:2], "60", *args[3:], "--resume"]) == 0
     with (out / "eval.csv").open() as f:
         assert [int(r["samples"]) for r in csv.DictReader(f)] == [20, 40, 60]
     assert json.loads((out / "done.json").read_text())["samples"] == 60
-    assert json.loads((out / "summary.json").read_text())["samples"] == 60
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["samples"] == 60
+    assert summary["timings_s"]["train"] > first  # the resumed chunk adds to the saved ones
     assert "command" in json.loads((out / "config.json").read_text())["run"]
     capsys.readouterr()
     assert main(args) == 2  # a finished run is not overwritten without --resume

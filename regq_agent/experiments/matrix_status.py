@@ -10,11 +10,13 @@ A trial counts as done when its committed small files hold an evaluation on ever
 
 Its cost is the wall-clock of its own stages as its ``summary.json`` records them
 (``timings_s``, seconds): the feature fine-tune and the pretraining for a seed's
-``pretrained`` trial, the epochs for a method's. The evaluations on the fixed set are not
-timed and not counted, nor is the SAC floor (its summary records no time). A missing trial's
-cost is the median of the same method's done trials under the same control (any reference),
-else under any control; it is left empty where none is timed. Costs are of the machine named
-in the trials' evaluations (``machine``), with whatever else ran beside them.
+``pretrained`` trial, the epochs for a method's, the training for the SAC floor's (older SAC
+trials record none). Its evaluations on the fixed set cost the ``wall_s`` that their files
+record (older files record none), shown apart. A missing trial's cost is the median of the
+same method's done trials under the same control (any reference), else under any control,
+its evaluations' cost likewise; a cost is left empty where no trial records it. Costs are of
+the machine named in the trials' evaluations (``machine``), with whatever else ran beside
+them.
 
 The rows (:data:`COLUMNS`) go to ``<results>_cells.csv`` whenever the tables are rebuilt.
 """
@@ -32,8 +34,8 @@ from regq_agent.experiments.matrix_curves import PRETRAINED, SAC
 from regq_envs.atomic import write_csv
 
 __all__ = ["COLUMNS", "DEFAULT_METHODS", "PLANNED", "PLANNED_EPOCHS", "Cell", "cell_rows",
-           "evaluation_name", "format_rows", "trial_cost_s", "trial_done", "trial_folder",
-           "write_cells"]
+           "evaluation_cost_s", "evaluation_name", "format_rows", "trial_cost_s", "trial_done",
+           "trial_folder", "write_cells"]
 
 #: The methods of a full row (the ``pretrained`` rows come with every seed).
 DEFAULT_METHODS = ("dagger", "regq", "regq_critic", "td3bc", "qfilter", "ibrl")
@@ -42,7 +44,7 @@ PLANNED_EPOCHS = 4
 #: The training track and the held-out tracks every final actor is evaluated on.
 TRACKS = ("default", "technical", "flowing")
 COLUMNS = ("reference", "control", "method", "seeds_done", "seeds_missing", "machine",
-           "minutes_each", "missing_minutes")
+           "minutes_each", "eval_minutes_each", "missing_minutes")
 
 
 @dataclass(frozen=True)
@@ -92,10 +94,27 @@ def trial_cost_s(dest: Path, method: str) -> float | None:
     if not summary.exists():
         return None
     timings = json.loads(summary.read_text()).get("timings_s") or {}
-    stages = ("features", "pretrain") if method == PRETRAINED else ("epochs",)
+    stages = {PRETRAINED: ("features", "pretrain"), SAC: ("train",)}.get(method, ("epochs",))
     if not all(s in timings for s in stages):
         return None
     return float(sum(timings[s] for s in stages))
+
+
+def evaluation_cost_s(dest: Path, tracks: Sequence[str] = TRACKS) -> float | None:
+    """The seconds the evaluations of ``tracks`` in ``dest`` drove for (their ``wall_s``), or
+    None where one of them records none."""
+    total = 0.0
+    for track in tracks:
+        path = dest / evaluation_name(track)
+        wall = json.loads(path.read_text()).get("wall_s") if path.exists() else None
+        if wall is None:
+            return None
+        total += float(wall)
+    return total
+
+
+def _median(values: Sequence[float]) -> float | None:
+    return statistics.median(values) if values else None
 
 
 def _machine(dest: Path) -> str | None:
@@ -117,6 +136,7 @@ def cell_rows(results: Path, planned: Sequence[Cell] = PLANNED, epochs: int = PL
     ``epochs`` epochs."""
     found: list[dict[str, Any]] = []
     costs: dict[tuple[str, str], list[float]] = {}
+    eval_costs: dict[tuple[str, str], list[float]] = {}
     for cell in planned:
         for method in cell.methods:
             done, missing, machines = [], [], set()
@@ -128,23 +148,29 @@ def cell_rows(results: Path, planned: Sequence[Cell] = PLANNED, epochs: int = PL
                     cost = trial_cost_s(dest, method)
                     if cost is not None:
                         costs.setdefault((cell.control, method), []).append(cost)
+                    cost = evaluation_cost_s(dest, tracks)
+                    if cost is not None:
+                        eval_costs.setdefault((cell.control, method), []).append(cost)
                     machines.add(_machine(dest) or "")
                 else:
                     missing.append(seed)
             found.append({"reference": cell.reference, "control": cell.control,
                           "method": method, "done": done, "missing": missing,
                           "machine": " / ".join(sorted(m for m in machines if m))})
+    def median_cost(by: dict[tuple[str, str], list[float]], r: dict[str, Any]) -> float | None:
+        return _median(by.get((r["control"], r["method"])) or [
+            c for (_, m), cs in by.items() if m == r["method"] for c in cs])
+
     rows = []
     for r in found:
-        timed = costs.get((r["control"], r["method"])) or [
-            c for (_, m), cs in costs.items() if m == r["method"] for c in cs]
-        each = statistics.median(timed) if timed else None
+        each, evals = median_cost(costs, r), median_cost(eval_costs, r)
         rows.append({"reference": r["reference"], "control": r["control"],
                      "method": r["method"], "seeds_done": " ".join(map(str, r["done"])),
                      "seeds_missing": " ".join(map(str, r["missing"])),
                      "machine": r["machine"], "minutes_each": _minutes(each),
+                     "eval_minutes_each": _minutes(evals),
                      "missing_minutes": 0 if not r["missing"] else _minutes(
-                         None if each is None else each * len(r["missing"]))})
+                         None if each is None else (each + (evals or 0.0)) * len(r["missing"]))})
     return rows
 
 
@@ -158,18 +184,20 @@ def write_cells(results: Path, rows: Sequence[dict[str, Any]]) -> Path:
 def format_rows(rows: Sequence[dict[str, Any]]) -> str:
     """``rows`` as lines for the console, and a last line with the missing trials' total."""
     lines = [f"{'reference':9s} {'control':12s} {'method':12s} {'done':6s} {'missing':8s} "
-             f"{'min each':>8s} {'min left':>8s}"]
+             f"{'min each':>8s} {'eval min':>8s} {'min left':>8s}"]
     total, unknown = 0.0, []
     for r in rows:
         lines.append(f"{r['reference']:9s} {r['control']:12s} {r['method']:12s} "
                      f"{r['seeds_done'] or '-':6s} {r['seeds_missing'] or '-':8s} "
-                     f"{r['minutes_each']!s:>8s} {r['missing_minutes']!s:>8s}")
+                     f"{r['minutes_each']!s:>8s} {r['eval_minutes_each']!s:>8s} "
+                     f"{r['missing_minutes']!s:>8s}")
         if r["seeds_missing"]:
             if r["missing_minutes"] == "":
                 unknown.append(f"{r['reference']}/{r['method']}")
             else:
                 total += float(r["missing_minutes"])
     missing = sum(len(r["seeds_missing"].split()) for r in rows)
-    lines.append(f"{missing} trials missing: {total / 60:.1f} core-hours of timed stages"
+    lines.append(f"{missing} trials missing: {total / 60:.1f} core-hours of timed stages and "
+                 f"evaluations"
                  + (f", and untimed: {', '.join(unknown)}" if unknown else ""))
     return "\n".join(lines)

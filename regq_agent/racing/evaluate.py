@@ -35,6 +35,7 @@ exactly, and with 1 and 2 torch threads, whose difference is the floor (``noise_
 from __future__ import annotations
 
 import json
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import replace
 from pathlib import Path
@@ -203,7 +204,8 @@ def evaluation_record(cfg: RacingConfig, records: dict[str, list[EpisodeRecord] 
                       **identity: Any) -> dict[str, Any]:
     """``evaluation.json``'s content from each actor's records on ``eval_set`` (see
     :func:`evaluate_run`); ``identity``: ``run``, ``method``, ``stage``, ``epoch``, ``samples``
-    and the pretrained actor's and fingerprints' fields, which the env's fields join."""
+    and the pretrained actor's and fingerprints' fields and ``wall_s``, which the env's fields
+    join."""
     rows = {k: record_rows(v) for k, v in records.items() if v is not None}
     stats = estimates({k: np.array([v["returns"]]) for k, v in rows.items()}, bootstrap_seed,
                       reps)
@@ -256,7 +258,9 @@ def evaluate_run(run: Path, episodes: int = EVALUATION_EPISODES, seed: int = EVA
         ``{"stuck": 50}`` for a car that never moves off the line; ``None`` for an episode
         read back from an older file), ``actor_sha256`` and ``pretrained_sha256``
         (:func:`actor_fingerprint` of the final and the pretrained actor), the ``machine``
-        (CPU model), and ``stats``: the % of the bot and paired gains as IQM, mean and CIs.
+        (CPU model), ``wall_s`` (the seconds this call drove for; episodes that ``pool``
+        already holds, such as a shared bot's, are not driven again), and ``stats``: the % of
+        the bot and paired gains as IQM, mean and CIs.
     """
     run = Path(run)
     final = load_actor(run / CHECKPOINT)
@@ -265,6 +269,7 @@ def evaluate_run(run: Path, episodes: int = EVALUATION_EPISODES, seed: int = EVA
     before = _set_threads(threads)
     own = pool is None
     pool = pool or EnvPool()
+    start = time.perf_counter()
     try:
         steps = steps or cfg.l_testing_episodes
         eval_set = evaluation_set(episodes, seed)
@@ -278,6 +283,7 @@ def evaluate_run(run: Path, episodes: int = EVALUATION_EPISODES, seed: int = EVA
             out_name, pool, notes)
         records["bot"] = pool.bot(cfg, eval_set, steps, track)
         records["reference"] = pool.reference(cfg, eval_set, steps, track)
+        wall_s = round(time.perf_counter() - start, 1)
     finally:
         torch.set_num_threads(before)
         if own:
@@ -288,7 +294,7 @@ def evaluate_run(run: Path, episodes: int = EVALUATION_EPISODES, seed: int = EVA
         run=str(run), method=method or cfg.method, stage=final.stage, epoch=final.epoch,
         samples=final.epoch * per_round,
         pretrained_from=None if pre_path is None else str(pre_path),
-        actor_sha256=final_sha, pretrained_sha256=pre_sha)
+        actor_sha256=final_sha, pretrained_sha256=pre_sha, wall_s=wall_s)
     write_json(run / out_name, result)
     return result
 

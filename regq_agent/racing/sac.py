@@ -28,6 +28,8 @@ and the default bot, into the trials' ``evaluation_<track>.json`` layout (no pre
 from __future__ import annotations
 
 import csv
+import json
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -80,15 +82,18 @@ def train_sac(make: Callable[[], gym.Env], out: Path, settings: SacSettings,
     ``eval_episodes`` episodes (reset seeds 10000 + k): give it the default bot's env where
     ``make``'s reference is another.
 
-    ``out`` gets ``config.json`` (``config`` and the run record), ``model.zip`` and
-    ``replay.pkl`` after every chunk (atomically), ``eval.csv`` (a row per test episode of each
-    chunk), then ``summary.json`` and ``done.json``. The folder is held for the whole run.
+    ``out`` gets ``config.json`` (``config`` and the run record), ``model.zip``,
+    ``replay.pkl`` and ``timings.json`` (the seconds spent in the saved chunks, learning and
+    their test episodes, summed over resumes) after every chunk (atomically), ``eval.csv`` (a
+    row per test episode of each chunk), then ``summary.json`` (its ``timings_s``: ``train``,
+    those seconds) and ``done.json``. The folder is held for the whole run.
     """
     import torch
     from stable_baselines3 import SAC
 
     torch.set_num_threads(settings.threads)
     model_file, buffer_file, csv_file = out / MODEL_FILE, out / "replay.pkl", out / "eval.csv"
+    timings_file = out / "timings.json"
     with hold_run(out):
         if model_file.exists() and not resume:
             raise FileExistsError(f"{out} already holds a run; pass --resume or another --out")
@@ -117,7 +122,10 @@ def train_sac(make: Callable[[], gym.Env], out: Path, settings: SacSettings,
                 rows = [r for r in csv.DictReader(f)
                         if int(r["samples"]) <= model.num_timesteps]
         seed0 = settings.seed * 1000
+        train_s = (float(json.loads(timings_file.read_text())["train"])
+                   if model_file.exists() and timings_file.exists() else 0.0)
         while model.num_timesteps < settings.samples:
+            start = time.perf_counter()
             chunk = min(settings.eval_every, settings.samples - model.num_timesteps)
             model.learn(total_timesteps=chunk, reset_num_timesteps=False)
             totals = evaluate_policy(model, eval_env, settings.eval_episodes, seed=seed0)
@@ -129,12 +137,15 @@ def train_sac(make: Callable[[], gym.Env], out: Path, settings: SacSettings,
                                  (buffer_file, model.save_replay_buffer)):
                 atomic_write(target, save)
             write_csv(csv_file, EVAL_COLUMNS, rows)
+            train_s += time.perf_counter() - start
+            write_json(timings_file, {"train": round(train_s, 1)})
             print(f"{model.num_timesteps} samples: mean test reward {np.mean(totals):.0f} "
                   f"({100 * np.mean(totals) / bot_mean:.1f}% of the bot)", flush=True)
         last = [float(r["pct_of_bot"]) for r in rows
                 if int(r["samples"]) == model.num_timesteps]
         summary = {"seed": settings.seed, "samples": model.num_timesteps,
-                   "bot_mean_return": bot_mean, "final_mean_pct_of_bot": float(np.mean(last))}
+                   "bot_mean_return": bot_mean, "final_mean_pct_of_bot": float(np.mean(last)),
+                   "timings_s": {"train": round(train_s, 1)}}
         write_json(out / "summary.json", summary)
         write_json(out / "done.json", {"samples": model.num_timesteps})
         env.close()
@@ -186,6 +197,7 @@ def evaluate_sac(run: Path, cfg: Any, episodes: int, seed: int, steps: int | Non
     eval_set = evaluation_set(episodes, seed)
     own = pool is None
     pool = pool or EnvPool()
+    start = time.perf_counter()
     try:
         records: dict[str, Any] = {"actor": run_lockstep(
             pool.get(cfg, len(eval_set), steps, track), SB3BatchPolicy(model),
@@ -193,6 +205,7 @@ def evaluate_sac(run: Path, cfg: Any, episodes: int, seed: int, steps: int | Non
             options=[e.options for e in eval_set]), "pretrained": None}
         records["bot"] = pool.bot(cfg, eval_set, steps, track)
         records["reference"] = pool.reference(cfg, eval_set, steps, track)
+        wall_s = round(time.perf_counter() - start, 1)
     finally:
         if own:
             pool.close()
@@ -200,7 +213,7 @@ def evaluate_sac(run: Path, cfg: Any, episodes: int, seed: int, steps: int | Non
         cfg, records, eval_set, steps, track, threads, reps or BOOTSTRAP_REPS, 0,
         ["SB3 SAC from pixels and the reward alone: no pretrained actor"], run=str(run),
         method="sac", stage="sac", epoch=cfg.epochs, samples=int(model.num_timesteps),
-        pretrained_from=None, actor_sha256=None, pretrained_sha256=None)
+        pretrained_from=None, actor_sha256=None, pretrained_sha256=None, wall_s=wall_s)
     write_json(run / out_name, result)
     return result
 
