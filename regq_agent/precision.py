@@ -25,8 +25,8 @@ from pathlib import Path
 import torch
 from torch import Tensor, nn
 
-__all__ = ["PRECISIONS", "compute", "cpu_has_bf16", "cpu_model", "resolve", "resolve_device",
-           "set_precision"]
+__all__ = ["PRECISIONS", "compute", "cpu_has_bf16", "cpu_id", "cpu_id_of", "cpu_model", "resolve",
+           "resolve_device", "set_precision"]
 
 #: The names a config may give.
 PRECISIONS = ("fp32", "bf16", "auto")
@@ -58,6 +58,41 @@ def cpu_model() -> str:
     import platform
 
     return platform.processor() or platform.machine() or "unknown"
+
+
+@cache
+def cpu_id() -> str:
+    """The CPU's vendor, family, model and stepping from ``/proc/cpuinfo``
+    (:func:`cpu_id_of`), which tell apart two CPUs whose model name is the same;
+    ``platform.machine()`` where the file has none of them."""
+    try:
+        found = cpu_id_of(Path("/proc/cpuinfo").read_text())
+    except OSError:
+        found = None
+    if found is None:
+        import platform
+
+        return platform.machine() or "unknown"
+    return found
+
+
+def cpu_id_of(cpuinfo: str) -> str | None:
+    """``"<vendor_id> family <f> model <m> stepping <s>"`` of the first processor in the text
+    of a ``/proc/cpuinfo`` (e.g. ``"AuthenticAMD family 25 model 17 stepping 1"``; a field the
+    text lacks is left out, the vendor written ``?``), or None where it has none of them."""
+    fields: dict[str, str] = {}
+    for line in cpuinfo.splitlines():
+        key, _, value = line.partition(":")
+        key = key.strip()
+        if not key and fields:  # the first processor's block ends
+            break
+        if key in ("vendor_id", "cpu family", "model", "stepping"):
+            fields.setdefault(key, value.strip())
+    if not fields:
+        return None
+    return " ".join([fields.get("vendor_id", "?")] + [
+        f"{name} {fields[key]}" for key, name in (("cpu family", "family"), ("model", "model"),
+                                                  ("stepping", "stepping")) if key in fields])
 
 
 def resolve(name: str, device: torch.device | str = "cpu") -> str:

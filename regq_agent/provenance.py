@@ -30,13 +30,18 @@ def code_version() -> str | None:
 
 
 def run_record(command: str | None = None) -> dict[str, Any]:
-    """``{"command", "regq_version", "code_version", "python", "torch", "gymnasium"}``.
+    """``{"command", "regq_version", "code_version", "python", "torch", "gymnasium",
+    "machine", "cpu_id"}``: ``machine`` is the CPU's model name and ``cpu_id`` its family,
+    model and stepping (:mod:`regq_agent.precision`), since two CPUs of one model name can
+    train a seed to other weights.
 
     Args:
         command: the command line to record (default: this process's ``sys.argv``).
     """
     import gymnasium
     import torch
+
+    from regq_agent.precision import cpu_id, cpu_model
 
     try:
         version: str | None = metadata.version("regq")
@@ -45,4 +50,4 @@ def run_record(command: str | None = None) -> dict[str, Any]:
     return {"command": command or shlex.join([Path(sys.executable).name, *sys.argv]),
             "regq_version": version, "code_version": code_version(),
             "python": platform.python_version(), "torch": torch.__version__,
-            "gymnasium": gymnasium.__version__}
+            "gymnasium": gymnasium.__version__, "machine": cpu_model(), "cpu_id": cpu_id()}

@@ -12,6 +12,7 @@ import pytest
 
 pytest.importorskip("rliable")
 
+from regq_agent import precision
 from regq_agent.cli import UsageError
 from regq_agent.racing.evaluate import (
     EVALUATION_FILE,
@@ -53,6 +54,7 @@ def test_evaluation_json_pairs_every_actor_on_the_same_episodes(tiny_run):
     assert (ev["method"], ev["seed"], ev["epoch"], ev["stage"]) == ("regq", 0, 1, "epochs")
     assert ev["samples"] == 1 * TINY.n_testing_episodes * TINY.l_testing_episodes
     assert ev["pretrained_from"] == str(tiny_run / PRETRAINED) and ev["notes"] == []
+    assert ev["cpu_id"] == precision.cpu_id() and ev["wall_s"] > 0  # which CPU, how long
     actor, pre, bot = (np.array(ev["returns"][k]) for k in ("actor", "pretrained", "bot"))
     gain = ev["stats"]["gain_vs_pretrained"]
     assert gain["mean"] == pytest.approx(np.mean(100 * (actor - pre) / bot))

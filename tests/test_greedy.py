@@ -42,7 +42,8 @@ def test_tiny_pipeline_writes_every_result(tmp_path):
     saved_cfg = json.loads((run / "config.json").read_text())
     assert saved_cfg["epochs"] == 2
     # the run-folder contract: provenance in config.json, a done marker at the end
-    assert {"command", "regq_version", "code_version", "torch"} <= set(saved_cfg["run"])
+    assert {"command", "regq_version", "code_version", "torch", "machine", "cpu_id"} <= set(
+        saved_cfg["run"])
     assert json.loads((run / "done.json").read_text())["epochs_tested"] == 3
 
 

@@ -107,3 +107,15 @@ def test_a_tiny_bf16_run_trains_and_records_its_precision(tmp_path):
     ck = torch.load(tmp_path / "run" / "checkpoint.pt", weights_only=False)
     assert ck["config"]["precision"] == "bf16"
     assert all(v.dtype == torch.float32 for v in ck["actor"].values())
+
+
+def test_cpu_id_tells_apart_two_cpus_of_one_model_name():
+    block = ("processor\t: {n}\nvendor_id\t: AuthenticAMD\ncpu family\t: {f}\nmodel\t\t: {m}\n"
+             "model name\t: AMD EPYC\nstepping\t: 1\nflags\t\t: fpu avx2\n\n")
+    zen4 = block.format(n=0, f=25, m=17) + block.format(n=1, f=25, m=99)
+    zen2 = block.format(n=0, f=23, m=49)
+    assert precision.cpu_id_of(zen4) == "AuthenticAMD family 25 model 17 stepping 1"
+    assert precision.cpu_id_of(zen2) == "AuthenticAMD family 23 model 49 stepping 1"
+    assert precision.cpu_id_of("processor\t: 0\ncpu family\t: 6\n") == "? family 6"
+    assert precision.cpu_id_of("Hardware\t: BCM2835\n") is None
+    assert precision.cpu_id()  # this machine's, never empty

@@ -47,7 +47,7 @@ from numpy.typing import NDArray
 
 from regq_agent.checkpoint import CHECKPOINT
 from regq_agent.cli import UsageError
-from regq_agent.precision import cpu_model
+from regq_agent.precision import cpu_id, cpu_model
 from regq_agent.racing.actors import (
     EnvPool,
     RunActor,
@@ -216,7 +216,7 @@ def evaluation_record(cfg: RacingConfig, records: dict[str, list[EpisodeRecord] 
     return {
         **head, **{k: identity.pop(k) for k in ("stage", "epoch", "samples")},
         "env_id": getattr(cfg, "env_id", None), "track": str(track or cfg.track), "steps": steps,
-        "torch_threads": threads, "machine": cpu_model(),
+        "torch_threads": threads, "machine": cpu_model(), "cpu_id": cpu_id(),
         "set": {"episodes": len(eval_set), "seed": eval_set[0].seed,
                 "seeds": [e.seed for e in eval_set],
                 "start_progress": [e.options["start_progress"] for e in eval_set]},
@@ -258,9 +258,10 @@ def evaluate_run(run: Path, episodes: int = EVALUATION_EPISODES, seed: int = EVA
         ``{"stuck": 50}`` for a car that never moves off the line; ``None`` for an episode
         read back from an older file), ``actor_sha256`` and ``pretrained_sha256``
         (:func:`actor_fingerprint` of the final and the pretrained actor), the ``machine``
-        (CPU model), ``wall_s`` (the seconds this call drove for; episodes that ``pool``
-        already holds, such as a shared bot's, are not driven again), and ``stats``: the % of
-        the bot and paired gains as IQM, mean and CIs.
+        (CPU model) and ``cpu_id`` (its family, model and stepping), ``wall_s`` (the seconds
+        this call drove for; episodes that ``pool`` already holds, such as a shared bot's,
+        are not driven again), and ``stats``: the % of the bot and paired gains as IQM, mean
+        and CIs.
     """
     run = Path(run)
     final = load_actor(run / CHECKPOINT)
