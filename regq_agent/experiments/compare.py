@@ -56,9 +56,13 @@ TRACKS_FILE = "tracks.json"
 CHOICES = (*METHODS, *VARIANTS)
 
 
+#: The prefix of a method's trial folder under ``seed<S>/``: ``peer_<method>``.
+PEER_PREFIX = "peer_"
+
+
 def trial_name(cfg: RacingConfig, name: str | None = None) -> str:
     """The trial folder's name, ``peer_<name>`` (default the config's method)."""
-    return f"peer_{name or cfg.method}"
+    return f"{PEER_PREFIX}{name or cfg.method}"
 
 
 def method_config(base: RacingConfig, name: str, seed: int) -> RacingConfig:

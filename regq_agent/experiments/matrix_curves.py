@@ -77,8 +77,8 @@ def reference_on_tests(cell: Path) -> list[float]:
     seed gives it (every trial of a seed drives the same baseline)."""
     levels = []
     for seed_dir in sorted(cell.glob("seed*")):
-        run = next((r for r in sorted(seed_dir.glob("peer_*")) if (r / "metrics.csv").exists()),
-                   None)
+        runs = sorted(seed_dir.glob(f"{compare.PEER_PREFIX}*"))
+        run = next((r for r in runs if (r / "metrics.csv").exists()), None)
         if run is None:
             continue
         cfg = RacingConfig.from_dict(json.loads((run / "config.json").read_text()))
@@ -112,10 +112,10 @@ def _trial_curves(cell: Path) -> Curves:
     (:func:`remade_start`) is named with those seeds."""
     curves: Curves = {}
     remade: dict[str, list[str]] = {}
-    for run in sorted(cell.glob("seed*/peer_*")):
+    for run in sorted(cell.glob(f"seed*/{compare.PEER_PREFIX}*")):
         if not (run / "metrics.csv").exists():
             continue
-        method = run.name.removeprefix("peer_")
+        method = run.name.removeprefix(compare.PEER_PREFIX)
         cfg = RacingConfig.from_dict(json.loads((run / "config.json").read_text()))
         per_round = compare._samples_per_round(cfg)
         for epoch, pcts in _round_scores(run, cfg).items():

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from regq_agent.experiments.compare import PEER_PREFIX
 from regq_agent.experiments.matrix_curves import PRETRAINED, SAC
 from regq_envs.atomic import write_csv
 
@@ -84,7 +85,7 @@ def trial_done(dest: Path, tracks: Sequence[str], epochs: int | None) -> bool:
 
 def trial_folder(method: str) -> str:
     """A method's trial folder under ``seed<S>/``: ``pretrained``, ``sac`` or ``peer_<method>``."""
-    return method if method in (PRETRAINED, SAC) else f"peer_{method}"
+    return method if method in (PRETRAINED, SAC) else f"{PEER_PREFIX}{method}"
 
 
 def trial_cost_s(dest: Path, method: str) -> float | None:
