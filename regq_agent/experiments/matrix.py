@@ -101,7 +101,7 @@ SMALL_FILES = ("config.json", "metrics.csv", "summary.json", "diagnostics.csv", 
                "fig3.png", "eval.csv")
 #: What ``--methods`` takes: the comparison's methods and variants, and ``pretrained`` (each
 #: seed's shared stages and their evaluation alone, which every other job also runs first).
-METHOD_CHOICES = (PRETRAINED, *compare.CHOICES, "sac")
+METHOD_CHOICES = (PRETRAINED, *compare.CHOICES, SAC)
 
 
 def cell_dir(out: Path, reference: str, control: str) -> Path:

@@ -21,6 +21,7 @@ import numpy as np
 from regq_agent.experiments import compare
 from regq_agent.experiments import sweep as sw
 from regq_agent.experiments.benchmark import read_evaluations
+from regq_agent.experiments.compare import PRETRAINED  # also the seed's shared stages' folder
 from regq_agent.racing.config import RacingConfig
 from regq_agent.stats import BOOTSTRAP_REPS, interval_estimate
 from regq_envs.atomic import write_json
@@ -28,8 +29,6 @@ from regq_envs.atomic import write_json
 __all__ = ["DEFAULT_BOT_FILE", "default_bot_mean", "plot_reference", "reference_on_tests",
            "remade_start"]
 
-#: The seed's shared stages' trial folder.
-PRETRAINED = "pretrained"
 #: The floor's trial folder and method name: SB3 SAC from pixels and the reward alone.
 SAC = "sac"
 
