@@ -46,7 +46,8 @@ MUJOCO_FILES = {
     "checkpoint.pt": "the latest checkpoint", "summary.json": "the run's figures",
     "done.json": "the mark of a finished run",
 }
-PROVENANCE = ("command", "regq_version", "code_version", "python", "torch", "gymnasium")
+PROVENANCE = ("command", "regq_version", "code_version", "python", "torch", "gymnasium",
+              "machine", "cpu_id")
 
 CSS = """
 body { font: 15px/1.45 system-ui, sans-serif; max-width: 1100px; margin: 2em auto;

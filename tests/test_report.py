@@ -79,6 +79,7 @@ def test_the_page_holds_the_config_the_provenance_and_the_time_per_stage(racing_
     text = (racing_run / REPORT).read_text()
     for needle in ("Time per stage", "baseline", "pretrain", "n_testing_episodes",
                    "code_version", html.escape(config["run"]["command"]), "critic_q.png",
+                   "<th>cpu_id</th>", html.escape(config["run"]["cpu_id"]),
                    "fig3.png",
                    "report/diagnostics.png"):
         assert needle in text, needle
