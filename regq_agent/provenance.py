@@ -10,7 +10,11 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-__all__ = ["code_version", "run_record"]
+__all__ = ["RECORD_KEYS", "code_version", "run_record"]
+
+#: The keys of :func:`run_record`, in its order (the run page's Provenance table shows these).
+RECORD_KEYS = ("command", "regq_version", "code_version", "python", "torch", "gymnasium",
+               "machine", "cpu_id")
 
 
 def code_version() -> str | None:

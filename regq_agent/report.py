@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from regq_agent.provenance import RECORD_KEYS
 from regq_envs.atomic import write_text
 
 __all__ = ["ASSETS", "REPORT", "RunReport", "write_report"]
@@ -46,8 +47,6 @@ MUJOCO_FILES = {
     "checkpoint.pt": "the latest checkpoint", "summary.json": "the run's figures",
     "done.json": "the mark of a finished run",
 }
-PROVENANCE = ("command", "regq_version", "code_version", "python", "torch", "gymnasium",
-              "machine", "cpu_id")
 
 CSS = """
 body { font: 15px/1.45 system-ui, sans-serif; max-width: 1100px; margin: 2em auto;
@@ -266,7 +265,7 @@ def _mujoco_report(run: Path, config: dict[str, Any]) -> RunReport:
                       done["steps_per_second_this_session"]))
     report.section("Time", _table(times))
     report.section("Config", _table(sorted((k, v) for k, v in config.items()
-                                           if k not in PROVENANCE)))
+                                           if k not in RECORD_KEYS)))
     report.section("Provenance", _provenance(config))
     return report
 
@@ -293,7 +292,7 @@ def _file_links(run: Path) -> str:
 
 
 def _provenance(record: Mapping[str, Any]) -> str:
-    return _table([(k, record.get(k)) for k in PROVENANCE])
+    return _table([(k, record.get(k)) for k in RECORD_KEYS])
 
 
 def _img(name: str, alt: str) -> str:

@@ -86,6 +86,12 @@ def test_the_page_holds_the_config_the_provenance_and_the_time_per_stage(racing_
     assert "has not finished" not in text
 
 
+def test_the_provenance_table_shows_every_key_of_the_run_record():
+    from regq_agent.provenance import RECORD_KEYS, run_record
+
+    assert tuple(run_record("python -m regq_agent.run")) == RECORD_KEYS
+
+
 def test_a_mid_run_page_without_a_checkpoint_says_what_is_missing(racing_run, tmp_path, capsys):
     mid = tmp_path / "mid"
     shutil.copytree(racing_run, mid, ignore=shutil.ignore_patterns(
