@@ -85,3 +85,6 @@ def test_the_tables_name_an_evaluation_whose_driver_rows_differ(capsys):
     assert len(lines) == 1 and lines[0].startswith("d (default): the novice rows differ from "
                                                    "a's on episodes [1]")
     assert lines[0] in capsys.readouterr().out
+    # another CPU's float rounding (a relative 1e-10 here) is the same drive; 1e-4 is not
+    assert warn_driver_disagreements([*same, ev("e", [1.0, 2.0 * (1 + 1e-10)])]) == []
+    assert len(warn_driver_disagreements([*same, ev("f", [1.0 * (1 + 1e-4), 2.0])])) == 1

@@ -47,7 +47,7 @@ from regq_agent.stats import (
 )
 from regq_envs.atomic import write_csv
 
-__all__ = ["COLUMNS", "benchmark_rows", "read_evaluations", "summary_rows",
+__all__ = ["COLUMNS", "DRIVER_RTOL", "benchmark_rows", "read_evaluations", "summary_rows",
            "warn_driver_disagreements", "write_table"]
 
 COLUMNS = ("reference", "control", "method", "seed", "epoch", "samples", "track",
@@ -58,6 +58,9 @@ COLUMNS = ("reference", "control", "method", "seed", "epoch", "samples", "track"
 EVALUATION_FILE = "evaluation.json"  # as regq_agent.racing.evaluate writes it
 #: the files a folder is searched for: ``evaluation.json`` and per-track ``evaluation_<track>.json``
 EVALUATION_GLOB = "evaluation*.json"
+#: relative difference under which two driver returns of one episode are the same drive
+#: (:func:`warn_driver_disagreements`)
+DRIVER_RTOL = 1e-6
 _REQUIRED = ("run", "reference", "control", "method", "seed", "epoch", "samples", "track",
              "steps", "set", "returns")
 
@@ -163,12 +166,19 @@ def _row(group: Sequence[dict[str, Any]], evals: Sequence[dict[str, Any]], seed:
     }
 
 
+def _same_return(a: float, b: float) -> bool:
+    """Two returns of one drive agree: equal up to :data:`DRIVER_RTOL` of the larger."""
+    return abs(a - b) <= DRIVER_RTOL * max(abs(a), abs(b), 1.0)
+
+
 def warn_driver_disagreements(evals: Sequence[dict[str, Any]]) -> list[str]:
     """Print and return one line per evaluation whose reference or bot rows differ from
     those of the first evaluation of the same driver, env, track, steps and set. Runs of one
     config share those drives, so a difference means an env that did not drive alike
-    (``python -m regq_agent.experiments.recheck`` drives them again). Compares returns only;
-    drives nothing."""
+    (``python -m regq_agent.experiments.recheck`` drives them again). Returns that agree to a
+    relative :data:`DRIVER_RTOL` count as the same drive: another CPU's float rounding moves
+    a 3,000-step return in its last digits, not by a wall hit. Compares returns only; drives
+    nothing."""
     seen: dict[str, tuple[str, list[float]]] = {}
     lines = []
     for e in evals:
@@ -180,7 +190,8 @@ def warn_driver_disagreements(evals: Sequence[dict[str, Any]]) -> list[str]:
             key = repr((name, e["control"], e.get("env_id"), e["track"], e["steps"],
                         e["set"]["seeds"], e["set"]["start_progress"]))
             first = seen.setdefault(key, (e["run"], rows))
-            episodes = [i for i, (a, b) in enumerate(zip(first[1], rows, strict=True)) if a != b]
+            episodes = [i for i, (a, b) in enumerate(zip(first[1], rows, strict=True))
+                        if not _same_return(a, b)]
             if episodes:
                 lines.append(f"{e['run']} ({e['track']}): the {name} rows differ from "
                              f"{first[0]}'s on episodes {episodes}; run python -m "
