@@ -29,6 +29,7 @@ seed of a summary row) is left empty, and so is a baseline's comparison with its
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -166,11 +167,6 @@ def _row(group: Sequence[dict[str, Any]], evals: Sequence[dict[str, Any]], seed:
     }
 
 
-def _same_return(a: float, b: float) -> bool:
-    """Two returns of one drive agree: equal up to :data:`DRIVER_RTOL` of the larger."""
-    return abs(a - b) <= DRIVER_RTOL * max(abs(a), abs(b), 1.0)
-
-
 def warn_driver_disagreements(evals: Sequence[dict[str, Any]]) -> list[str]:
     """Print and return one line per evaluation whose reference or bot rows differ from
     those of the first evaluation of the same driver, env, track, steps and set. Runs of one
@@ -191,7 +187,7 @@ def warn_driver_disagreements(evals: Sequence[dict[str, Any]]) -> list[str]:
                         e["set"]["seeds"], e["set"]["start_progress"]))
             first = seen.setdefault(key, (e["run"], rows))
             episodes = [i for i, (a, b) in enumerate(zip(first[1], rows, strict=True))
-                        if not _same_return(a, b)]
+                        if not math.isclose(a, b, rel_tol=DRIVER_RTOL, abs_tol=DRIVER_RTOL)]
             if episodes:
                 lines.append(f"{e['run']} ({e['track']}): the {name} rows differ from "
                              f"{first[0]}'s on episodes {episodes}; run python -m "
