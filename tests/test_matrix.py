@@ -201,3 +201,55 @@ def test_a_trial_from_a_re_made_start_is_named_on_the_curves(tmp_path, monkeypat
     assert mc.remade_start(cell / "seed1" / "peer_td3bc")
     assert list(mc._trial_curves(cell)) == ["td3bc (seed 1: from a re-made start)"]
     assert mc._trial_curves(cell)["td3bc (seed 1: from a re-made start)"] == {0: [[50.0], [50.0]]}
+
+
+def _floor_eval(reference, method, seed, actor, ref, bot, control="steer_pedals"):
+    return {"run": f"runs/{reference}-{control}/seed{seed}/{method}", "reference": reference,
+            "control": control, "method": method, "seed": seed, "epoch": 4,
+            "samples": 60000, "track": "default", "steps": 10, "env_id": "RegQRacing-v1",
+            "set": {"seeds": [1, 2, 3], "start_progress": [0, 1 / 3, 2 / 3]},
+            "returns": {"actor": actor, "pretrained": None if method == "sac" else actor,
+                        "reference": ref, "bot": bot}, "notes": []}
+
+
+def test_a_controls_sac_floor_is_shared_with_its_other_references_and_pairs_with_theirs(
+        capsys):
+    from regq_agent.experiments.benchmark import benchmark_rows
+
+    bot = [100.0, 200.0, 400.0]
+    novice, cautious = [b * 0.6 for b in bot], [b * 0.8 for b in bot]
+    floor = _floor_eval("novice", "sac", 0, [b * 0.4 for b in bot], novice, bot)
+    evals = [floor, _floor_eval("novice", "dagger", 0, novice, novice, bot),
+             _floor_eval("cautious", "dagger", 0, [b * 0.7 for b in bot], cautious, bot),
+             _floor_eval("bot", "td3bc", 0, bot, bot, bot, control="steer")]
+    (copy,) = mx.shared_floors(evals)
+    assert (copy["reference"], copy["method"], copy["seed"]) == ("cautious", "sac", 0)
+    assert copy["returns"]["reference"] == cautious and copy["returns"]["actor"] == \
+        floor["returns"]["actor"] and floor["returns"]["reference"] == novice
+    assert "novice-steer_pedals" in copy["run"] and "cautious" in copy["notes"][-1]
+    row = next(r for r in benchmark_rows([*evals, copy], reps=50)
+               if r["reference"] == "cautious" and r["method"] == "sac")
+    # 40% of the bot on every episode: 40 points under cautious (80), 30 under its DAgger (70)
+    assert row["pct_bot"] == pytest.approx(40.0) and row["pct_reference"] == pytest.approx(50.0)
+    assert row["gain_vs_reference"] == pytest.approx(-40.0)
+    assert row["gain_vs_dagger"] == pytest.approx(-30.0)
+    assert row["gain_vs_pretrained"] is None
+    # a reference with a floor of its own for that seed keeps it
+    own = _floor_eval("cautious", "sac", 0, [b * 0.5 for b in bot], cautious, bot)
+    assert mx.shared_floors([*evals, own]) == []
+    # a floor whose bot drove other returns is not shared, and is named
+    other = _floor_eval("cautious", "dagger", 0, novice, cautious, [b + 1 for b in bot])
+    assert mx.shared_floors([floor, other]) == []
+    assert "not shared with cautious" in capsys.readouterr().out
+
+
+def test_a_cell_without_a_floor_plots_its_controls_floor_under_that_cells_name(tmp_path):
+    novice, cautious = tmp_path / "novice-steer_pedals", tmp_path / "cautious-steer_pedals"
+    path = novice / "seed0" / "sac" / "eval.csv"
+    path.parent.mkdir(parents=True)
+    cautious.mkdir()
+    path.write_text("samples,episode,seed,total_reward,pct_of_bot\n5,0,0,10.0,10.0\n")
+    assert mc._sac_curves(cautious, [novice]) == {
+        "sac (from scratch; the novice-steer_pedals floor)": {5: [[10.0]]}}
+    assert mc._sac_curves(novice, [cautious]) == {"sac (from scratch)": {5: [[10.0]]}}
+    assert mc._sac_curves(cautious) == {}

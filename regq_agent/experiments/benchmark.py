@@ -48,8 +48,8 @@ from regq_agent.stats import (
 )
 from regq_envs.atomic import write_csv
 
-__all__ = ["COLUMNS", "DRIVER_RTOL", "benchmark_rows", "read_evaluations", "summary_rows",
-           "warn_driver_disagreements", "write_table"]
+__all__ = ["COLUMNS", "DRIVER_RTOL", "benchmark_rows", "evaluation_order", "read_evaluations",
+           "summary_rows", "warn_driver_disagreements", "write_table"]
 
 COLUMNS = ("reference", "control", "method", "seed", "epoch", "samples", "track",
            "mean_return", "pct_bot", "pct_reference",
@@ -64,6 +64,11 @@ EVALUATION_GLOB = "evaluation*.json"
 DRIVER_RTOL = 1e-6
 _REQUIRED = ("run", "reference", "control", "method", "seed", "epoch", "samples", "track",
              "steps", "set", "returns")
+
+
+def evaluation_order(ev: dict[str, Any]) -> tuple[Any, ...]:
+    """The tables' order of evaluations: reference, control, method, track, seed, epoch."""
+    return ev["reference"], ev["control"], ev["method"], ev["track"], ev["seed"], ev["epoch"]
 
 
 def read_evaluations(paths: Sequence[Path]) -> list[dict[str, Any]]:
@@ -93,8 +98,7 @@ def read_evaluations(paths: Sequence[Path]) -> list[dict[str, Any]]:
         if missing:
             raise UsageError(f"{f}: not an evaluation file (no {', '.join(missing)})")
         evals.append(ev)
-    return sorted(evals, key=lambda e: (e["reference"], e["control"], e["method"],
-                                        e["track"], e["seed"], e["epoch"]))
+    return sorted(evals, key=evaluation_order)
 
 
 def _set_key(ev: dict[str, Any]) -> str:

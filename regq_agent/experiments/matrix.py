@@ -23,7 +23,9 @@ does, in order:
 
 ``--methods sac`` adds the floor: SB3 SAC from scratch (:mod:`regq_agent.racing.sac`) on the
 trials' env and reward and sample count, into ``seed<S>/sac``, evaluated alike (its rows pair
-with DAgger's).
+with DAgger's). Its env and reward are the reference's only through the labels it never reads,
+so one floor per control serves every reference of that control: the tables copy it onto the
+control's other references (:func:`shared_floors`), beside their own reference and DAgger.
 
 A job whose small files are in ``<results>`` is skipped, even on a new machine with no
 ``<out>``. A seed's pretraining made again (its checkpoint lost with a machine) reuses its
@@ -46,6 +48,7 @@ evaluations, and the reference's level on the same test episodes and on the eval
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
 from collections.abc import Sequence
@@ -58,7 +61,9 @@ from regq_agent.cli import Parser, UsageError
 from regq_agent.experiments import compare
 from regq_agent.experiments import sweep as sw
 from regq_agent.experiments.benchmark import (
+    DRIVER_RTOL,
     benchmark_rows,
+    evaluation_order,
     read_evaluations,
     summary_rows,
     warn_driver_disagreements,
@@ -92,7 +97,7 @@ from regq_envs.racing.evaluation import EVALUATION_EPISODES, EVALUATION_SEED
 
 __all__ = ["DEFAULT_BOT_FILE", "SMALL_FILES", "cell_dir", "default_bot_mean", "evaluate_trial",
            "evaluation_name", "matrix", "plot_reference", "reference_on_tests",
-           "run_matrix_trial", "tables", "trial_done"]
+           "run_matrix_trial", "shared_floors", "tables", "trial_done"]
 
 #: The benchmark's env: wrong-way driving is recovered and earns nothing.
 ENV_ID = "RegQRacing-v1"
@@ -286,18 +291,65 @@ def matrix(base: RacingConfig, references: Sequence[str], control: str,
     return tables(results, reps)
 
 
+def _drive_key(ev: dict[str, Any]) -> str:
+    """What makes two evaluations' drivers drive the same episodes (the run's seed aside)."""
+    return repr((ev["control"], ev.get("env_id"), ev["track"], ev["steps"], ev["set"]["seeds"],
+                 ev["set"]["start_progress"]))
+
+
+def shared_floors(evals: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The SAC floor's evaluations of each control, copied onto that control's other
+    references that have none of their own for the seed and episodes.
+
+    A copy keeps the floor's actor and bot returns, takes the other reference's own drives of
+    the same episodes as its ``reference`` returns (from any of that reference's evaluations
+    on the same control, env, track, steps and set), and names both in its ``run`` and
+    ``notes``; it pairs with that reference's DAgger like any row. A floor whose bot returns
+    differ from the other reference's evaluation (beyond :data:`DRIVER_RTOL`) drove other
+    episodes and is not copied (a line names it)."""
+    own = {(e["reference"], e["seed"], _drive_key(e)) for e in evals if e["method"] == SAC}
+    drives: dict[tuple[str, str], dict[str, Any]] = {}
+    for e in evals:
+        if e["returns"].get("reference") is not None:
+            drives.setdefault((e["reference"], _drive_key(e)), e)
+    copies = []
+    for floor in (e for e in evals if e["method"] == SAC):
+        for (reference, key), other in drives.items():
+            if (reference == floor["reference"] or key != _drive_key(floor)
+                    or (reference, floor["seed"], key) in own):
+                continue
+            if not all(math.isclose(a, b, rel_tol=DRIVER_RTOL, abs_tol=DRIVER_RTOL) for a, b in
+                       zip(floor["returns"]["bot"], other["returns"]["bot"], strict=True)):
+                print(f"{floor['run']} ({floor['track']}): its bot rows differ from "
+                      f"{other['run']}'s; the floor is not shared with {reference}")
+                continue
+            source = f"{floor['reference']}-{floor['control']}"
+            copies.append({**floor, "reference": reference,
+                           "run": f"{floor['run']} (the {floor['control']} floor of {source})",
+                           "returns": {**floor["returns"],
+                                       "reference": other["returns"]["reference"]},
+                           "notes": [*floor.get("notes", []),
+                                     f"the {source} floor; {reference}'s returns from "
+                                     f"{other['run']}"]})
+    return copies
+
+
 def tables(results: Path, reps: int = BOOTSTRAP_REPS) -> list[dict[str, Any]]:
-    """The benchmark's tables and plots, rebuilt from every evaluation under ``results``:
-    ``<results>.csv``, ``<results>_summary.csv``, ``<results>_<R>-<control>.png`` and the
-    plan's done and missing trials, ``<results>_cells.csv``
-    (:mod:`regq_agent.experiments.matrix_status`)."""
+    """The benchmark's tables and plots, rebuilt from every evaluation under ``results``
+    (with each control's SAC floor shared, :func:`shared_floors`): ``<results>.csv``,
+    ``<results>_summary.csv``, ``<results>_<R>-<control>.png`` and the plan's done and
+    missing trials, ``<results>_cells.csv`` (:mod:`regq_agent.experiments.matrix_status`)."""
     evals = read_evaluations([results])
     warn_driver_disagreements(evals)
+    evals = sorted([*evals, *shared_floors(evals)], key=evaluation_order)
     write_table(results.with_suffix(".csv"), benchmark_rows(evals, reps))
     summary = summary_rows(evals, reps)
     write_table(results.with_name(f"{results.name}_summary.csv"), summary)
-    for cell in sorted(p for p in results.iterdir() if p.is_dir()):
-        plot_reference(cell, results.with_name(f"{results.name}_{cell.name}.png"), reps)
+    cells = sorted(p for p in results.iterdir() if p.is_dir())
+    for cell in cells:
+        control = cell.name.partition("-")[2]
+        plot_reference(cell, results.with_name(f"{results.name}_{cell.name}.png"), reps,
+                       [c for c in cells if c != cell and c.name.partition("-")[2] == control])
     write_cells(results, cell_rows(results))
     return summary
 

@@ -14,6 +14,7 @@ that start's test round, not the committed ``pretrained`` row's.
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -132,27 +133,35 @@ def _label(method: str, remade: list[str]) -> str:
     return f"{method} ({seeds}: from a re-made start)"
 
 
-def _sac_curves(cell: Path) -> Curves:
+def _sac_curves(cell: Path, shared: Sequence[Path] = ()) -> Curves:
     """``{"sac": samples -> per seed, the test episodes' % of the bot}`` from each seed's
-    ``sac/eval.csv`` (samples from scratch; empty when no SAC trial is there)."""
+    ``sac/eval.csv`` (samples from scratch; empty when no SAC trial is there). Without one in
+    ``cell``, the first of the ``shared`` cells (the same control's) that has one stands in,
+    named in the label."""
     from regq_agent.racing.sac import read_eval
 
-    by_samples: dict[int, list[list[float]]] = {}
-    for path in sorted(cell.glob(f"seed*/{SAC}/eval.csv")):
-        for samples, pcts in read_eval(path.parent).items():
-            by_samples.setdefault(samples, []).append(pcts)
-    return {f"{SAC} (from scratch)": by_samples} if by_samples else {}
+    for source in (cell, *shared):
+        by_samples: dict[int, list[list[float]]] = {}
+        for path in sorted(source.glob(f"seed*/{SAC}/eval.csv")):
+            for samples, pcts in read_eval(path.parent).items():
+                by_samples.setdefault(samples, []).append(pcts)
+        if by_samples:
+            label = "" if source == cell else f"; the {source.name} floor"
+            return {f"{SAC} (from scratch{label})": by_samples}
+    return {}
 
 
-def plot_reference(cell: Path, path: Path, reps: int = BOOTSTRAP_REPS) -> Path | None:
+def plot_reference(cell: Path, path: Path, reps: int = BOOTSTRAP_REPS,
+                   shared_floors: Sequence[Path] = ()) -> Path | None:
     """% of the default bot against samples for one reference's trials under ``cell``
-    (``seed<S>/peer_<method>/metrics.csv``, and the SAC floor's ``seed<S>/sac/eval.csv``):
+    (``seed<S>/peer_<method>/metrics.csv``, and the SAC floor's ``seed<S>/sac/eval.csv``, or
+    that of the first of ``shared_floors``, the same control's other cells, that has one):
     the IQM over seeds x test episodes with its 95% CI band per method, and the reference's
     own level as lines: on the same test episodes (:func:`reference_on_tests`) and on the
     evaluation set."""
     from regq_agent.experiments.plots import _save, plt
 
-    curves = {**_trial_curves(cell), **_sac_curves(cell)}
+    curves = {**_trial_curves(cell), **_sac_curves(cell, shared_floors)}
     if not curves:
         return None
     configs = sorted(cell.glob(f"seed*/{PRETRAINED}/config.json"))

@@ -4,9 +4,12 @@
 
 The plan (:data:`PLANNED`) is the benchmark's: the ``novice`` and ``cautious`` references with
 ``steer_pedals`` for every method, and the ``bot`` reference with ``steer`` for the methods
-whose recipe changed, each on seeds 0-2 beside each seed's pretrained actor and the SAC floor.
-A trial counts as done when its committed small files hold an evaluation on every track
-(:func:`trial_done`), and a method's trial also its last epoch.
+whose recipe changed, each on seeds 0-2 beside each seed's pretrained actor, and the SAC floor
+once per control: its env and reward do not read the labels, so ``novice``'s ``steer_pedals``
+floor is ``cautious``'s too (the tables copy it there:
+:func:`regq_agent.experiments.matrix.shared_floors`). A trial counts as done when its
+committed small files hold an evaluation on every track (:func:`trial_done`), and a method's
+trial also its last epoch.
 
 Its cost is the wall-clock of its own stages as its ``summary.json`` records them
 (``timings_s``, seconds): the feature fine-tune and the pretraining for a seed's
@@ -61,7 +64,7 @@ class Cell:
 #: The benchmark's matrix, in the order its rows land.
 PLANNED = (
     Cell("novice", "steer_pedals", (PRETRAINED, *DEFAULT_METHODS, SAC)),
-    Cell("cautious", "steer_pedals", (PRETRAINED, *DEFAULT_METHODS, SAC)),
+    Cell("cautious", "steer_pedals", (PRETRAINED, *DEFAULT_METHODS)),  # novice's floor
     Cell("bot", "steer", (PRETRAINED, "td3bc", "qfilter", "ibrl", "regq_critic", SAC)),
 )
 
