@@ -364,7 +364,9 @@ def main(argv: list[str] | None = None) -> int:
                         choices=METHOD_CHOICES,
                         help="'pretrained' alone: only each seed's pretraining and its rows; "
                              "'sac': the floor, SB3 SAC from scratch on the trials' env and "
-                             "samples (needs stable-baselines3)")
+                             "samples (needs stable-baselines3); it reads no labels, so one "
+                             "per control serves that control's other references in the "
+                             "tables")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--preset", choices=sorted(PRESETS), default="cpu")
     parser.add_argument("--out", type=Path, default=Path("runs/matrix"),
