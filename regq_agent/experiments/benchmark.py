@@ -48,8 +48,9 @@ from regq_agent.stats import (
 )
 from regq_envs.atomic import write_csv
 
-__all__ = ["COLUMNS", "DRIVER_RTOL", "benchmark_rows", "evaluation_order", "read_evaluations",
-           "summary_rows", "warn_driver_disagreements", "write_table"]
+__all__ = ["COLUMNS", "DRIVER_RTOL", "benchmark_rows", "differing_episodes", "drive_key",
+           "evaluation_order", "read_evaluations", "summary_rows", "warn_driver_disagreements",
+           "write_table"]
 
 COLUMNS = ("reference", "control", "method", "seed", "epoch", "samples", "track",
            "mean_return", "pct_bot", "pct_reference",
@@ -171,6 +172,20 @@ def _row(group: Sequence[dict[str, Any]], evals: Sequence[dict[str, Any]], seed:
     }
 
 
+def drive_key(ev: dict[str, Any]) -> str:
+    """What makes the drivers (reference, bot) of two evaluations drive the same episodes:
+    control, env, track, steps and set; the run's method and seed aside."""
+    return repr((ev["control"], ev.get("env_id"), ev["track"], ev["steps"], ev["set"]["seeds"],
+                 ev["set"]["start_progress"]))
+
+
+def differing_episodes(a: Sequence[float], b: Sequence[float]) -> list[int]:
+    """The episodes whose returns in ``a`` and ``b`` (one driver's, the same episodes) differ
+    by more than a relative :data:`DRIVER_RTOL`: not the same drive."""
+    return [i for i, (x, y) in enumerate(zip(a, b, strict=True))
+            if not math.isclose(x, y, rel_tol=DRIVER_RTOL, abs_tol=DRIVER_RTOL)]
+
+
 def warn_driver_disagreements(evals: Sequence[dict[str, Any]]) -> list[str]:
     """Print and return one line per evaluation whose reference or bot rows differ from
     those of the first evaluation of the same driver, env, track, steps and set. Runs of one
@@ -187,11 +202,8 @@ def warn_driver_disagreements(evals: Sequence[dict[str, Any]]) -> list[str]:
             if rows is None:
                 continue
             name = e["reference"] if driver == "reference" else "bot"
-            key = repr((name, e["control"], e.get("env_id"), e["track"], e["steps"],
-                        e["set"]["seeds"], e["set"]["start_progress"]))
-            first = seen.setdefault(key, (e["run"], rows))
-            episodes = [i for i, (a, b) in enumerate(zip(first[1], rows, strict=True))
-                        if not math.isclose(a, b, rel_tol=DRIVER_RTOL, abs_tol=DRIVER_RTOL)]
+            first = seen.setdefault(repr((name, drive_key(e))), (e["run"], rows))
+            episodes = differing_episodes(first[1], rows)
             if episodes:
                 lines.append(f"{e['run']} ({e['track']}): the {name} rows differ from "
                              f"{first[0]}'s on episodes {episodes}; run python -m "

@@ -48,7 +48,6 @@ evaluations, and the reference's level on the same test episodes and on the eval
 from __future__ import annotations
 
 import json
-import math
 import os
 import shutil
 from collections.abc import Sequence
@@ -61,8 +60,9 @@ from regq_agent.cli import Parser, UsageError
 from regq_agent.experiments import compare
 from regq_agent.experiments import sweep as sw
 from regq_agent.experiments.benchmark import (
-    DRIVER_RTOL,
     benchmark_rows,
+    differing_episodes,
+    drive_key,
     evaluation_order,
     read_evaluations,
     summary_rows,
@@ -291,12 +291,6 @@ def matrix(base: RacingConfig, references: Sequence[str], control: str,
     return tables(results, reps)
 
 
-def _drive_key(ev: dict[str, Any]) -> str:
-    """What makes two evaluations' drivers drive the same episodes (the run's seed aside)."""
-    return repr((ev["control"], ev.get("env_id"), ev["track"], ev["steps"], ev["set"]["seeds"],
-                 ev["set"]["start_progress"]))
-
-
 def shared_floors(evals: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     """The SAC floor's evaluations of each control, copied onto that control's other
     references that have none of their own for the seed and episodes.
@@ -305,21 +299,20 @@ def shared_floors(evals: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     the same episodes as its ``reference`` returns (from any of that reference's evaluations
     on the same control, env, track, steps and set), and names both in its ``run`` and
     ``notes``; it pairs with that reference's DAgger like any row. A floor whose bot returns
-    differ from the other reference's evaluation (beyond :data:`DRIVER_RTOL`) drove other
+    differ from the other reference's evaluation (:func:`differing_episodes`) drove other
     episodes and is not copied (a line names it)."""
-    own = {(e["reference"], e["seed"], _drive_key(e)) for e in evals if e["method"] == SAC}
+    own = {(e["reference"], e["seed"], drive_key(e)) for e in evals if e["method"] == SAC}
     drives: dict[tuple[str, str], dict[str, Any]] = {}
     for e in evals:
         if e["returns"].get("reference") is not None:
-            drives.setdefault((e["reference"], _drive_key(e)), e)
+            drives.setdefault((e["reference"], drive_key(e)), e)
     copies = []
     for floor in (e for e in evals if e["method"] == SAC):
         for (reference, key), other in drives.items():
-            if (reference == floor["reference"] or key != _drive_key(floor)
+            if (reference == floor["reference"] or key != drive_key(floor)
                     or (reference, floor["seed"], key) in own):
                 continue
-            if not all(math.isclose(a, b, rel_tol=DRIVER_RTOL, abs_tol=DRIVER_RTOL) for a, b in
-                       zip(floor["returns"]["bot"], other["returns"]["bot"], strict=True)):
+            if differing_episodes(floor["returns"]["bot"], other["returns"]["bot"]):
                 print(f"{floor['run']} ({floor['track']}): its bot rows differ from "
                       f"{other['run']}'s; the floor is not shared with {reference}")
                 continue
