@@ -214,7 +214,7 @@ def test_bad_evaluate_flags_are_one_line_and_exit_2(argv, needle, tmp_path, caps
 
 
 def test_the_wrong_way_tally_counts_falling_progress_but_not_a_recoverys_own_step():
-    from regq_agent.experiments.wrong_way import _Tally
+    from studies.wrong_way import _Tally
 
     tally = _Tally(1)
     steps = [  # (lap, progress, recovered, wrong_way, cause, reward)
@@ -234,7 +234,7 @@ def test_the_wrong_way_tally_counts_falling_progress_but_not_a_recoverys_own_ste
 
 
 def test_the_wrong_way_command_drives_v0_and_v1_on_the_same_episodes(tiny_run, tmp_path):
-    from regq_agent.experiments import wrong_way
+    from studies import wrong_way
 
     table = tmp_path / "ww.csv"
     assert wrong_way.main(["--run", str(tiny_run), "--tracks", "default", "--seeds", "0", "1",

@@ -1,4 +1,4 @@
-"""``python -m regq_agent.experiments.recheck``: committed driver rows against a new drive."""
+"""``python -m studies.recheck``: committed driver rows against a new drive."""
 
 from __future__ import annotations
 
@@ -9,11 +9,11 @@ import pytest
 
 pytest.importorskip("rliable")
 
-from regq_agent.experiments.recheck import main, recheck
 from regq_agent.racing.actors import drive_reference
 from regq_agent.racing.config import to_dict
 from regq_agent.racing.evaluate import estimates, evaluation_record
 from regq_envs.racing.evaluation import evaluation_set
+from studies.recheck import main, recheck
 from tests.conftest import TINY
 
 STEPS = 40

@@ -190,7 +190,7 @@ def warn_driver_disagreements(evals: Sequence[dict[str, Any]]) -> list[str]:
     """Print and return one line per evaluation whose reference or bot rows differ from
     those of the first evaluation of the same driver, env, track, steps and set. Runs of one
     config share those drives, so a difference means an env that did not drive alike
-    (``python -m regq_agent.experiments.recheck`` drives them again). Returns that agree to a
+    (``python -m studies.recheck`` drives them again). Returns that agree to a
     relative :data:`DRIVER_RTOL` count as the same drive: another CPU's float rounding moves
     a 3,000-step return in its last digits, not by a wall hit. Compares returns only; drives
     nothing."""
@@ -207,7 +207,7 @@ def warn_driver_disagreements(evals: Sequence[dict[str, Any]]) -> list[str]:
             if episodes:
                 lines.append(f"{e['run']} ({e['track']}): the {name} rows differ from "
                              f"{first[0]}'s on episodes {episodes}; run python -m "
-                             "regq_agent.experiments.recheck on the results")
+                             "studies.recheck on the results")
     for line in lines:
         print(line)
     return lines

@@ -245,7 +245,7 @@ ABLATION_COLUMNS = ("variant", "what", "seeds", "epochs", "pct_pretrained_mean",
                     "gain_last", "gain_last_std", "seeds_vs_fixed", "gain_best_vs_fixed",
                     "gain_best_vs_fixed_std", "gain_last_vs_fixed", "gain_last_vs_fixed_std")
 #: A seed's pretrained actor, unchanged, driven on every epoch's episode seeds (written by
-#: ``python -m regq_agent.experiments.output_gain --run <out>/seed<S>/pretrained --gains 1
+#: ``python -m studies.output_gain --run <out>/seed<S>/pretrained --gains 1
 #: --epochs 0 1 ... --out <out>/seed<S>/pretrained_rounds.csv``): the same-seeds baseline of each
 #: epoch.
 PRETRAINED_ROUNDS = "pretrained_rounds.csv"

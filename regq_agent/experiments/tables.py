@@ -216,7 +216,7 @@ def efficiency_table(sweep: Path, rows: list[dict], verbose: bool = False) -> st
     sac = sorted(p for p in (results / "racing_sac").glob("seed*") if (p / "eval.csv").exists())
     floors = {}
     sens = results / "racing_steering_sensitivity.csv"
-    if sens.exists():  # python -m regq_agent.experiments.sensitivity
+    if sens.exists():  # python -m studies.sensitivity
         rows_s = list(csv.DictReader(sens.open()))
         zero = [float(r["pct_of_bot"]) for r in rows_s
                 if r["kind"] == "gain" and float(r["gain"]) == 0.0]

@@ -1,7 +1,7 @@
 """The driver rows of committed evaluations, driven again on new envs and compared.
 
-    python -m regq_agent.experiments.recheck results/racing_benchmark          # check
-    python -m regq_agent.experiments.recheck results/racing_benchmark --fix    # and repair
+    python -m studies.recheck results/racing_benchmark          # check
+    python -m studies.recheck results/racing_benchmark --fix    # and repair
 
 Every ``evaluation*.json`` under the given folders (:mod:`regq_agent.racing.evaluate`) holds
 the rows of two drivers that need no network: the run's ``reference`` and the default
@@ -79,7 +79,7 @@ def _fixed(ev: dict[str, Any], driver: str, new: dict[str, list[Any]],
     changes = ", ".join(f"{i} ({ev['returns'][driver][i]:.1f} -> {new['returns'][i]:.1f})"
                         for i in episodes)
     out.setdefault("notes", []).append(
-        f"{driver}: rows driven again on new envs (python -m regq_agent.experiments.recheck "
+        f"{driver}: rows driven again on new envs (python -m studies.recheck "
         f"--fix); episodes changed: {changes}")
     return out
 
@@ -132,8 +132,8 @@ def recheck(paths: Sequence[Path], fix: bool = False,
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m regq_agent.experiments.recheck PATH ... [--fix]``."""
-    parser = Parser(prog="python -m regq_agent.experiments.recheck",
+    """``python -m studies.recheck PATH ... [--fix]``."""
+    parser = Parser(prog="python -m studies.recheck",
                     description=__doc__.splitlines()[0])
     parser.add_argument("paths", type=Path, nargs="+",
                         help="evaluation files or folders searched for them")

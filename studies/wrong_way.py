@@ -1,6 +1,6 @@
 """Wrong-way driving of a run's final actor, on ``RegQRacing-v0`` and ``-v1`` side by side.
 
-    python -m regq_agent.experiments.wrong_way --run runs/cpu-alpha100-seed0 \
+    python -m studies.wrong_way --run runs/cpu-alpha100-seed0 \
         --tracks default technical flowing --seeds 0 1 --table results/racing_wrong_way.csv
 
 The run's final actor (:func:`regq_agent.racing.actors.load_actor`) drives one episode per
@@ -111,7 +111,7 @@ def measure(run: Path, tracks: Sequence[str], seeds: Sequence[int], steps: int |
 
 
 def _main(argv: Sequence[str] | None = None) -> int:
-    parser = Parser(prog="python -m regq_agent.experiments.wrong_way",
+    parser = Parser(prog="python -m studies.wrong_way",
                     description=__doc__.splitlines()[0])
     parser.add_argument("--run", type=Path, required=True, help="a racing run folder")
     parser.add_argument("--tracks", nargs="+", default=["default", "technical", "flowing"])
@@ -141,7 +141,7 @@ def _main(argv: Sequence[str] | None = None) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m regq_agent.experiments.wrong_way``: one error line and exit 2 on bad flags."""
+    """``python -m studies.wrong_way``: one error line and exit 2 on bad flags."""
     return run_command(_main, argv)
 
 

@@ -1,7 +1,7 @@
 r"""Does a racing actor under-steer? Its test protocol driven with its steering scaled by a gain.
 
-    python -m regq_agent.experiments.output_gain --run runs/sweep/seed1/pretrained --gains 1 1.5 2
-    python -m regq_agent.experiments.output_gain --run runs/sweep/seed1/pretrained --gains 1 \
+    python -m studies.output_gain --run runs/sweep/seed1/pretrained --gains 1 1.5 2
+    python -m studies.output_gain --run runs/sweep/seed1/pretrained --gains 1 \
         --epochs 1 2 3 4
 
 Loads the run's actor (``pretrained.pt`` if present, else the checkpoint's acting actor) and
@@ -12,7 +12,7 @@ output multiplied by the gain and clipped to [-1, 1]. Gain 1 is the actor as it 
 much the protocol's score of one fixed actor moves with the episode seeds alone.
 Prints each episode's return as % of the bot's mean (the run's own baseline) and appends the
 rows to ``results/racing_output_gain.csv``. The bot's own sensitivity to a steering gain is in
-``racing_steering_sensitivity.csv`` (``python -m regq_agent.experiments.sensitivity``).
+``racing_steering_sensitivity.csv`` (``python -m studies.sensitivity``).
 """
 
 from __future__ import annotations
@@ -69,7 +69,7 @@ def _drive(cfg: RacingConfig, net: nn.Module, actor: nn.Module, gain: float, epo
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m regq_agent.experiments.output_gain",
+    p = argparse.ArgumentParser(prog="python -m studies.output_gain",
                                 description=(__doc__ or "").splitlines()[0])
     p.add_argument("--run", type=Path, required=True, help="a racing run folder")
     p.add_argument("--gains", type=float, nargs="+", default=[1.0, 1.5, 2.0],

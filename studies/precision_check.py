@@ -1,6 +1,6 @@
 """A pretrained (or trained) racing actor driven with fp32 and with bf16 inference.
 
-    python -m regq_agent.experiments.precision_check --run runs/sweep/seed0/pretrained
+    python -m studies.precision_check --run runs/sweep/seed0/pretrained
 
 Loads the run's actor (``pretrained.pt`` if present, else ``checkpoint.pt``) and drives the run's
 epoch-0 test protocol (its ``n_testing_episodes`` lockstep episodes on the same episode seeds)
@@ -31,7 +31,7 @@ COLUMNS = ("run", "precision", "episode", "seed", "total_reward", "pct_of_bot", 
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m regq_agent.experiments.precision_check",
+    p = argparse.ArgumentParser(prog="python -m studies.precision_check",
                                 description=__doc__.splitlines()[0])
     p.add_argument("--run", type=Path, required=True)
     p.add_argument("--precisions", nargs="+", default=["fp32", "bf16"],

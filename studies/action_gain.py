@@ -1,6 +1,6 @@
 """Does the RL stage make the actor steer less than the bot? (racing, from finished runs)
 
-    python -m regq_agent.experiments.action_gain runs/sweep/seed0/alpha*
+    python -m studies.action_gain runs/sweep/seed0/alpha*
     # -> results/racing_action_gain.csv
 
 For every run folder given (its ``checkpoint.pt`` holds the replay buffer of all test rounds
@@ -9,7 +9,7 @@ and the last actor and critic), two measurements:
 1. Per test round (epoch 0 = the pretrained actor), the actor's effective steering gain
    against the bot on the states it visited: ``gain = sum(a * ref) / sum(ref^2)`` over the
    round's steps (1 = steers like the bot, 0.6 = a systematic under-steer that costs the bot
-   itself 22% of its reward, ``python -m regq_agent.experiments.sensitivity``), with the mean
+   itself 22% of its reward, ``python -m studies.sensitivity``), with the mean
    ``|a|`` and ``|ref|``.
 2. For the last critic, at the last actor's actions on 4,096 replay states: the share of states
    where the critic's action gradient ``dQ/da`` points towards 0 (``sign(dQ/da) != sign(a)``),
@@ -86,7 +86,7 @@ def analyse(run: Path, n_states: int = 4096) -> list[dict[str, object]]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m regq_agent.experiments.action_gain",
+    parser = argparse.ArgumentParser(prog="python -m studies.action_gain",
                                      description=__doc__.splitlines()[0])
     parser.add_argument("runs", type=Path, nargs="+", help="run folders with a checkpoint.pt")
     parser.add_argument("--out", type=Path, default=RESULTS / "racing_action_gain.csv")

@@ -1,6 +1,6 @@
 """How much reward do steering errors of a given size and kind cost? (racing, env only)
 
-    python -m regq_agent.experiments.sensitivity   # writes results/racing_steering_sensitivity.csv
+    python -m studies.sensitivity   # writes results/racing_steering_sensitivity.csv
 
 The bot drives the agent's steering setting (whole lock, bot clipped to a quarter) with its
 steering altered in one of two ways: scaled by a gain (systematic under- or over-steer), or
@@ -61,7 +61,7 @@ def episode(env: gym.Env, seed: int, gain: float = 1.0, noise: np.ndarray | None
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m regq_agent.experiments.sensitivity",
+    p = argparse.ArgumentParser(prog="python -m studies.sensitivity",
                                 description=(__doc__ or "").splitlines()[0])
     p.add_argument("--out", type=Path, default=RESULTS / "racing_steering_sensitivity.csv")
     out = p.parse_args(argv).out
