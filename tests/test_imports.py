@@ -1,20 +1,27 @@
-"""No import circles in regq_agent and regq_envs: read from the source, not by importing it."""
+"""No import circles in regq_agent and regq_envs, and no package module imports a study: read
+from the source, not by importing it. Each study (``studies/``) still imports and starts."""
 
 from __future__ import annotations
 
 import ast
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = ("regq_agent", "regq_envs")
+#: the one-off studies, each ``python -m studies.<name>`` from the repository root
+STUDIES = ("action_gain", "output_gain", "precision_check", "recheck", "sensitivity",
+           "wrong_way")
 
 
-def package_modules() -> dict[str, Path]:
-    """Dotted module name -> source file, for every module of the packages."""
+def package_modules(packages: tuple[str, ...] = PACKAGES) -> dict[str, Path]:
+    """Dotted module name -> source file, for every module of ``packages`` (folders under the
+    repository root; default the two shipped packages)."""
     modules = {}
-    for package in PACKAGES:
+    for package in packages:
         for path in sorted((ROOT / package).rglob("*.py")):
             parts = list(path.relative_to(ROOT).with_suffix("").parts)
             if parts[-1] == "__init__":
@@ -112,3 +119,56 @@ def test_the_graph_sees_the_imports_of_the_trainers():
 @pytest.mark.parametrize("deferred", [False, True], ids=["module level", "with deferred"])
 def test_no_module_of_the_packages_imports_itself_through_others(deferred):
     assert cycles(import_graph(deferred)) == []
+
+
+def study_imports(source: str) -> list[str]:
+    """The modules of ``studies`` that ``source`` imports anywhere (module level, inside
+    functions, under ``if TYPE_CHECKING``), as written: ``"studies"``, ``"studies.recheck"``."""
+    found = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and not node.level:
+            names = [node.module or ""]
+        else:
+            continue
+        found += [n for n in names if n == "studies" or n.startswith("studies.")]
+    return found
+
+
+def test_the_study_import_finder_sees_every_spelling_and_nothing_else():
+    source = ("import studies\nimport os, studies.recheck as r\nfrom studies import wrong_way\n"
+              "def f():\n    from studies.sensitivity import main\n"
+              "import studies_extra\nfrom regq_agent import studies\nfrom .studies import x\n")
+    assert study_imports(source) == ["studies", "studies.recheck", "studies",
+                                     "studies.sensitivity"]
+
+
+def test_no_module_of_the_packages_imports_a_study():
+    offenders = {name: found for name, path in package_modules().items()
+                 if (found := study_imports(path.read_text()))}
+    assert not offenders, f"package modules that import studies: {offenders}"
+
+
+def test_the_studies_folder_holds_the_studies_and_the_package_none_of_them():
+    assert sorted(package_modules(("studies",))) == ["studies"] + [f"studies.{name}"
+                                                                   for name in STUDIES]
+    assert not [n for n in package_modules() if n.rsplit(".", 1)[-1] in STUDIES]
+
+
+def test_every_study_imports_and_its_help_exits_zero():
+    # one interpreter for all six (torch loads once), each run as ``python -m`` runs it
+    script = ("import runpy, sys\n"
+              "for name in sys.argv[1:]:\n"
+              "    sys.argv = [name, '--help']\n"
+              "    try:\n"
+              "        runpy.run_module(f'studies.{name}', run_name='__main__', alter_sys=True)\n"
+              "    except SystemExit as e:\n"
+              "        if e.code not in (0, None):\n"
+              "            sys.exit(f'studies.{name} --help exited {e.code}')\n"
+              "    else:\n"
+              "        sys.exit(f'studies.{name} --help did not exit')\n")
+    done = subprocess.run([sys.executable, "-c", script, *STUDIES], capture_output=True,
+                          text=True, timeout=120, cwd=ROOT)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.count("usage: python -m studies.") == len(STUDIES), done.stdout

@@ -9,9 +9,9 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 SCRIPTS = sorted(s for s in ROOT.glob("benchmarks/*.py") if s.name != "common.py")
-#: the commands that regenerate results/ (``python -m regq_agent.experiments.<name>``)
-RESULTS_COMMANDS = ["action_gain", "output_gain", "precision_check", "sensitivity", "tables",
-                    "wrong_way"]
+#: the commands that regenerate results/ (``python -m regq_agent.experiments.<name>``); the
+#: one-off studies' commands (``python -m studies.<name>``) are started by tests/test_imports.py
+RESULTS_COMMANDS = ["tables"]
 COMMANDS = [[str(s)] for s in SCRIPTS] + [["-m", f"regq_agent.experiments.{name}"]
                                          for name in RESULTS_COMMANDS]
 

@@ -1,11 +1,15 @@
-"""The house's size rules, read from the source: no module over 500 lines, no function over 80."""
+"""The house's size rules, read from the source: no module over 500 lines, no function over 80,
+in the packages and in ``studies/`` alike."""
 
 from __future__ import annotations
 
 import ast
 from pathlib import Path
 
-from tests.test_imports import package_modules
+from tests.test_imports import PACKAGES, package_modules
+
+#: what the rules read: the shipped packages and the one-off studies
+RULED = (*PACKAGES, "studies")
 
 MAX_MODULE_LINES = 500
 MAX_FUNCTION_LINES = 80
@@ -34,7 +38,7 @@ def test_the_function_finder_counts_the_lines_of_nested_and_async_functions():
 
 def test_no_module_is_over_500_lines_and_no_function_over_80():
     too_long, functions = [], []
-    for name, path in package_modules().items():
+    for name, path in package_modules(RULED).items():
         text = path.read_text()
         if len(text.splitlines()) > MAX_MODULE_LINES:
             too_long.append(f"{name}: {len(text.splitlines())} lines")
@@ -43,7 +47,8 @@ def test_no_module_is_over_500_lines_and_no_function_over_80():
     assert not functions, f"functions over {MAX_FUNCTION_LINES} lines: {functions}"
 
 
-def test_the_rules_read_every_package_module():
-    modules = package_modules()
+def test_the_rules_read_every_package_module_and_every_study():
+    modules = package_modules(RULED)
     assert "regq_envs.racing.env" in modules and "regq_agent.run" in modules
+    assert "studies.recheck" in modules
     assert all(Path(p).suffix == ".py" for p in modules.values())
