@@ -25,6 +25,10 @@ and the bot's ``|ref|`` on the same states, over every action dimension). :func:
 evaluates ``Q(x, a)`` over ``a in [-1, 1]`` for a few fixed states (the paper's Figs. 4-5),
 plotted by :func:`plot_q_curves`.
 
+:func:`column_info` gives each column the group it belongs to (:data:`GROUPS`: critic, actor,
+regulariser, data), a title in words and its unit; :func:`plot_diagnostics` draws one group's
+columns against the run's epochs, the run page's diagnostics panels.
+
 With more than one action dimension (``--control steer_pedals``: ``steer``, ``pedal``) each
 dimension ``<name>`` adds columns (:func:`diagnostic_columns`): from the test episodes
 ``mean_abs_action_<name>``, ``mean_abs_ref_<name>`` and ``mean_abs_diff_<name>`` (mean
@@ -38,6 +42,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -62,6 +67,138 @@ PER_DIMENSION_COLUMNS = ("mean_abs_action_{}", "mean_abs_ref_{}", "mean_abs_diff
 TRAINING_COLUMNS = ("critic_loss", "actor_q", "reg")
 #: Actions at which :func:`q_curves` evaluates the critic.
 CURVE_ACTIONS = torch.linspace(-1.0, 1.0, 101)
+
+
+@dataclass(frozen=True)
+class ColumnInfo:
+    """What a ``diagnostics.csv`` column is, for a reader: its group, title and unit."""
+
+    group: str  #: one of :data:`GROUPS` (``"other"`` for a column this module does not know)
+    title: str  #: what the column measures, in words
+    unit: str  #: its unit; "Q units" are the critic's: discounted reward x ``reward_scale``
+
+
+#: The diagnostics' groups, in the page's order, with what each group's columns come from.
+GROUPS = {
+    "critic": "the critic after the epoch's updates, on a replay sample",
+    "actor": "the actor's objective and actions",
+    "regulariser": "eq. (4)'s term alpha w rho, which pulls the actor towards the reference",
+    "data": "the reference's actions and the supervised dataset",
+}
+_Q = "Q units"
+_DQDA = "Q units per action unit"
+_SHARE = "share of states, 0-1"
+_ACTION = "action units, [-1, 1]"
+_INFO = {
+    "critic_loss": ColumnInfo("critic", "critic loss, mean over the epoch's updates",
+                              "Q units squared"),
+    "td_error_rms": ColumnInfo("critic", "RMS TD error Q(x, c) - r - gamma Q(x', pi(x'))", _Q),
+    "q_pi_mean": ColumnInfo("critic", "mean Q(x, pi(x)), the actor's action", _Q),
+    "q_ref_mean": ColumnInfo("critic", "mean Q(x, ref(x)), the reference's action", _Q),
+    "dqda_mean": ColumnInfo("critic", "mean dQ/da at the actor's action", _DQDA),
+    "dqda_std": ColumnInfo("critic", "spread (std) of dQ/da at the actor's action", _DQDA),
+    "dqda_rel": ColumnInfo("critic", "mean |dQ/da| / mean |Q(x, pi)|", "per action unit"),
+    "share_dq_towards_zero": ColumnInfo("critic", "states where dQ/da points to a = 0", _SHARE),
+    "actor_q": ColumnInfo("actor", "Q term: mean Q(x, pi(x)) over the epoch's updates", _Q),
+    "grad_q_norm": ColumnInfo("actor", "norm of the Q term's gradient in pi", _DQDA),
+    "mean_abs_action": ColumnInfo("actor", "mean |pi| in the test episodes", _ACTION),
+    "reg": ColumnInfo("regulariser", "mean w rho over the epoch's updates (no alpha)",
+                      "distance units (rho)"),
+    "grad_reg_norm": ColumnInfo("regulariser", "norm of the alpha w rho term's gradient in pi",
+                                "loss units per action unit"),
+    "grad_ratio": ColumnInfo("regulariser", "gradient norms: regulariser / Q term", "ratio"),
+    "share_w_pos": ColumnInfo("regulariser", "states with Q(x, ref) > 0 (the weight pulls)",
+                              _SHARE),
+    "mean_abs_ref": ColumnInfo("data", "mean |ref| on the test episodes' states", _ACTION),
+    "dataset_loss7": ColumnInfo("data", "loss (7) of the actor on the supervised dataset",
+                                "relative L1 error"),
+}
+#: :data:`PER_DIMENSION_COLUMNS`' info, ``{}`` the dimension's name.
+_PER_DIMENSION_INFO = {
+    "mean_abs_action_": ColumnInfo("actor", "mean |pi_{}| in the test episodes", _ACTION),
+    "mean_abs_ref_": ColumnInfo("data", "mean |ref_{}| on the test episodes' states", _ACTION),
+    "mean_abs_diff_": ColumnInfo("regulariser", "mean |pi_{} - ref_{}| in the test episodes",
+                                 _ACTION),
+    "abs_dq_da_": ColumnInfo("critic", "mean |dQ/da_{}| at the actor's action", _DQDA),
+    "dq_da_": ColumnInfo("critic", "mean dQ/da_{} at the actor's action", _DQDA),
+}
+
+
+def column_info(column: str) -> ColumnInfo:
+    """The group, title and unit of a ``diagnostics.csv`` column; a column this module does not
+    compute (a newer or hand-made file's) is in group ``"other"`` under its own name."""
+    if column in _INFO:
+        return _INFO[column]
+    for prefix, info in _PER_DIMENSION_INFO.items():
+        if column.startswith(prefix) and len(column) > len(prefix):
+            name = column[len(prefix):]
+            return ColumnInfo(info.group, info.title.replace("{}", name), info.unit)
+    return ColumnInfo("other", column, "")
+
+
+def grouped_columns(columns: Sequence[str]) -> dict[str, list[str]]:
+    """``columns`` (``epoch`` left out) by :func:`column_info` group, in :data:`GROUPS`' order
+    and then ``"other"``; groups without a column are left out."""
+    groups: dict[str, list[str]] = {g: [] for g in (*GROUPS, "other")}
+    for c in columns:
+        if c != "epoch":
+            groups[column_info(c).group].append(c)
+    return {g: cs for g, cs in groups.items() if cs}
+
+
+def plot_diagnostics(path: Path, rows: Sequence[Mapping[str, Any]], columns: Sequence[str],
+                     epochs: Sequence[int], title: str = "") -> None:
+    """One panel per column against the epoch, every panel over the same ``epochs``.
+
+    Args:
+        path: PNG file to write.
+        rows: ``diagnostics.csv`` rows (an ``epoch`` key and numbers or strings; an empty cell,
+            as the last epoch's training columns, or an epoch without a row is a gap).
+        columns: the columns to draw (one :func:`grouped_columns` group), titled and labelled
+            by :func:`column_info`.
+        epochs: the run's epochs, the x axis of every panel (integer ticks).
+        title: figure title.
+    """
+    from matplotlib.ticker import MaxNLocator
+
+    from regq_agent.experiments.plots import _save, plt
+
+    if not columns:
+        raise ValueError("plot_diagnostics needs at least one column")
+    xs = sorted({int(e) for e in epochs} | {int(float(r["epoch"])) for r in rows})
+    by_epoch = {int(float(r["epoch"])): r for r in rows}
+    n_cols = min(4, len(columns))
+    n_rows = -(-len(columns) // n_cols)
+    fig, axes = plt.subplots(n_rows, n_cols, figsize=(3.1 * n_cols, 2.5 * n_rows + 0.4),
+                             dpi=90, squeeze=False, sharex=True)
+    for ax, column in zip(axes.flat, columns, strict=False):
+        ys = [_number(by_epoch.get(e, {}).get(column)) for e in xs]
+        ax.plot(xs, ys, marker="o", ms=3.5, lw=1.2)  # NaN: a gap in the line
+        info = column_info(column)
+        ax.set_title(info.title, fontsize=8)
+        ax.set_ylabel(info.unit, fontsize=7)
+        ax.tick_params(labelsize=7)
+        ax.grid(alpha=0.3)
+        if all(math.isnan(y) for y in ys):
+            ax.text(0.5, 0.5, "no value yet", ha="center", va="center", fontsize=8,
+                    color="0.4", transform=ax.transAxes)
+    for ax in list(axes.flat)[len(columns):]:
+        ax.axis("off")
+    for ax in axes.flat:
+        ax.set_xlim(xs[0] - 0.3, xs[-1] + 0.3)
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+        ax.tick_params(labelbottom=True)
+    for ax in axes[-1]:
+        ax.set_xlabel("epoch (0 = pretrained actor)", fontsize=7)
+    if title:
+        fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    _save(fig, path, tight=False)
+
+
+def _number(value: Any) -> float:
+    """A diagnostics cell as a float; an empty or missing cell is NaN."""
+    return math.nan if value is None or value == "" else float(value)
 
 
 def diagnostic_columns(names: Sequence[str] = ("steer",)) -> tuple[str, ...]:
@@ -190,43 +327,100 @@ def plot_q_curves(path: Path, rows: Sequence[Mapping[str, Any]], title: str = ""
     """Figs. 4-5 style: ``Q(x, a)`` against ``a`` per probe state, one line per epoch; with
     rows that carry ``dim`` (``d > 1``) one row of panels per swept action dimension.
 
+    The epochs are told apart by colour (dark to light with the epoch), line style and width:
+    a later epoch is drawn thinner on top of an earlier one, so a curve that another covers
+    still shows as its outline. An epoch whose curves are those of an earlier epoch in every
+    panel is named so in the legend (the last epoch has no updates after its test round, so
+    its critic is the one before it); where that holds in some panels only, the panel says so.
+
     Args:
         path: PNG file to write.
-        rows: :func:`q_curves` rows with an ``epoch`` key added.
+        rows: :func:`q_curves` rows with an ``epoch`` key added (numbers, or the strings of
+            ``critic_q.csv``).
         title: figure title.
         names: the action dimensions' names, for the x labels.
     """
     from regq_agent.experiments.plots import _save, plt
 
-    states = sorted({r["state"] for r in rows})
-    epochs = sorted({r["epoch"] for r in rows})
-    dims = sorted({r.get("dim", 0) for r in rows})
+    if not rows:
+        raise ValueError("plot_q_curves needs at least one row")
+    num = [{k: float(v) for k, v in r.items()} for r in rows]
+    states = sorted({int(r["state"]) for r in num})
+    epochs = sorted({int(r["epoch"]) for r in num})
+    dims = sorted({int(r.get("dim", 0)) for r in num})
+    curves: dict[tuple[int, int, int], list[dict[str, float]]] = {}
+    for r in num:
+        curves.setdefault((int(r.get("dim", 0)), int(r["state"]), int(r["epoch"])), []).append(r)
+    same = _coinciding(curves, epochs)
+    everywhere = {e: f for e, f in same.items() if len(f) == len(dims) * len(states)
+                  and len(set(f.values())) == 1}
     fig, axes = plt.subplots(len(dims), len(states),
-                             figsize=(3.2 * len(states), 3.2 * len(dims)), dpi=110,
+                             figsize=(3.2 * len(states) + 1.6, 3.2 * len(dims)), dpi=110,
                              squeeze=False)
     cmap = plt.get_cmap("viridis")
+    styles = ("-", "--", "-.", ":")
+    handles: list[Any] = []
+    marks: list[Any] = []  # the reference's action, once
     for i, dim in enumerate(dims):
         for ax, s in zip(axes[i], states, strict=True):
-            for j, e in enumerate(epochs):
-                pts = [r for r in rows if r["state"] == s and r["epoch"] == e
-                       and r.get("dim", 0) == dim]
-                color = cmap(j / max(1, len(epochs) - 1))
-                ax.plot([r["action"] for r in pts], [r["q"] for r in pts], color=color, lw=1.2,
-                        label=f"epoch {e}")
+            for k, e in enumerate(epochs):
+                pts = sorted(curves.get((dim, s, e), []), key=lambda r: r["action"])
+                if not pts:
+                    continue
+                color = cmap(0.85 * k / max(1, len(epochs) - 1))  # the palest yellow is too pale
+                a, q = [r["action"] for r in pts], [r["q"] for r in pts]
+                label = f"epoch {e}" + (f" (= epoch {next(iter(everywhere[e].values()))})"
+                                        if e in everywhere else "")
+                (line,) = ax.plot(a, q, color=color, ls=styles[k % len(styles)],
+                                  lw=max(0.8, 3.0 - 2.2 * k / max(1, len(epochs) - 1)),
+                                  zorder=2 + k, label=label)
                 pi = pts[0]["actor_action"]
-                q_at = float(np.interp(pi, [r["action"] for r in pts], [r["q"] for r in pts]))
-                ax.plot([pi], [q_at], "o", color=color, ms=3)
-            ax.axvline(pts[0]["ref_action"], color="k", ls="--", lw=1, label="bot's action")
+                ax.plot([pi], [float(np.interp(pi, a, q))], "o", color=color, ms=4,
+                        mec="k", mew=0.4, zorder=20 + k)
+                if i == 0 and s == states[0]:
+                    handles.append(line)
+            ref = next(iter(curves.get((dim, s, epochs[0]), [])), None)
+            if ref is not None:
+                line = ax.axvline(ref["ref_action"], color="k", ls=(0, (1, 1)), lw=1,
+                                  label="reference's action")
+                marks = marks or [line]
+            local = [f"epoch {e} = {f[(dim, s)]}" for e, f in same.items()
+                     if e not in everywhere and (dim, s) in f]
+            if local:
+                ax.text(0.02, 0.02, "coincide: " + ", ".join(local), fontsize=6,
+                        transform=ax.transAxes, color="0.3")
             name = names[dim] if dim < len(names) else f"dimension {dim}"
             ax.set_xlabel(f"{name} action a" + (" (others: the actor's)" if len(dims) > 1
                                                 else ""))
             ax.set_title(f"state {s}", fontsize=9)
             ax.grid(alpha=0.3)
-        axes[i][0].set_ylabel("Q(x, a) (dots: the actor's action)")
-    axes[0][-1].legend(fontsize=6)
+        axes[i][0].set_ylabel("Q(x, a), Q units (dots: the actor's action)")
+    fig.legend(handles=[*handles, *marks], loc="center right", fontsize=7)
     if title:
         fig.suptitle(title, fontsize=9)
-    _save(fig, path)
+    fig.tight_layout(rect=(0.0, 0.0, 1.0 - 1.4 / fig.get_figwidth(), 1.0))
+    _save(fig, path, tight=False)
+
+
+def _coinciding(curves: Mapping[tuple[int, int, int], Sequence[Mapping[str, float]]],
+                epochs: Sequence[int]) -> dict[int, dict[tuple[int, int], int]]:
+    """Per epoch, the panels ``(dim, state)`` where its curve is an earlier epoch's (to
+    ``1e-6`` of the curve's range), with that epoch: ``{epoch: {(dim, state): earlier}}``."""
+    out: dict[int, dict[tuple[int, int], int]] = {}
+    for (dim, s, e), pts in curves.items():
+        q = np.array([r["q"] for r in sorted(pts, key=lambda r: r["action"])])
+        tol = 1e-6 * max(1e-12, float(np.ptp(q)), float(np.abs(q).max()))
+        for earlier in epochs:
+            if earlier >= e:
+                break
+            other = curves.get((dim, s, earlier))
+            if other is None or len(other) != len(q):
+                continue
+            q0 = np.array([r["q"] for r in sorted(other, key=lambda r: r["action"])])
+            if float(np.abs(q - q0).max()) <= tol:
+                out.setdefault(e, {})[(dim, s)] = earlier
+                break
+    return out
 
 
 def log_tensorboard(out: Path, epoch: int, row: dict[str, Any], mean_reward: float) -> None:
