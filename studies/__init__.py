@@ -1,4 +1,4 @@
-"""One-off studies: each answers one question about regq's results and writes one results table.
+"""One-off studies: each asks one question about a result and writes or checks a file in results/.
 
 A study is not part of the ``regq`` package (``pyproject.toml`` does not ship it): it imports
 the package, the package never imports it (``tests/test_imports.py`` checks), and it runs
