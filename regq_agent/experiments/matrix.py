@@ -56,7 +56,7 @@ from pathlib import Path
 from typing import Any
 
 from regq_agent.checkpoint import CHECKPOINT
-from regq_agent.cli import Parser, UsageError
+from regq_agent.cli import Parser, UsageError, invoked_as
 from regq_agent.experiments import compare
 from regq_agent.experiments import sweep as sw
 from regq_agent.experiments.benchmark import (
@@ -86,6 +86,7 @@ from regq_agent.experiments.matrix_status import (
     trial_done,
     write_cells,
 )
+from regq_agent.experiments.plots import plot_gains
 from regq_agent.experiments.trials import run_trials
 from regq_agent.racing.config import CONTROLS, REFERENCES, RacingConfig
 from regq_agent.racing.config_cli import add_config_arguments, config_from_args
@@ -330,7 +331,8 @@ def shared_floors(evals: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
 def tables(results: Path, reps: int = BOOTSTRAP_REPS) -> list[dict[str, Any]]:
     """The benchmark's tables and plots, rebuilt from every evaluation under ``results``
     (with each control's SAC floor shared, :func:`shared_floors`): ``<results>.csv``,
-    ``<results>_summary.csv``, ``<results>_<R>-<control>.png`` and the plan's done and
+    ``<results>_summary.csv``, ``<results>_<R>-<control>.png``, ``<results>_gains.png``
+    (:func:`~regq_agent.experiments.plots.plot_gains`, the README's figure) and the plan's done and
     missing trials, ``<results>_cells.csv`` (:mod:`regq_agent.experiments.matrix_status`)."""
     evals = read_evaluations([results])
     warn_driver_disagreements(evals)
@@ -338,6 +340,7 @@ def tables(results: Path, reps: int = BOOTSTRAP_REPS) -> list[dict[str, Any]]:
     write_table(results.with_suffix(".csv"), benchmark_rows(evals, reps))
     summary = summary_rows(evals, reps)
     write_table(results.with_name(f"{results.name}_summary.csv"), summary)
+    plot_gains(results.with_name(f"{results.name}_gains.png"), summary)
     cells = sorted(p for p in results.iterdir() if p.is_dir())
     for cell in cells:
         control = cell.name.partition("-")[2]
@@ -349,7 +352,7 @@ def tables(results: Path, reps: int = BOOTSTRAP_REPS) -> list[dict[str, Any]]:
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m regq_agent.run matrix``."""
-    parser = Parser(prog="python -m regq_agent.run matrix", description=__doc__.splitlines()[0])
+    parser = Parser(prog=f"{invoked_as()} matrix", description=__doc__.splitlines()[0])
     parser.add_argument("--references", nargs="+", default=["novice", "cautious"],
                         choices=REFERENCES)
     parser.add_argument("--control", default="steer_pedals", choices=CONTROLS)

@@ -12,6 +12,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.ticker import MaxNLocator
 
 from regq_envs.atomic import atomic_write
 
@@ -52,6 +53,7 @@ def plot_epochs(
     if bot:
         bot_mean = float(np.mean([r.total_reward for r in bot]))
         ax.axhline(bot_mean, color="k", ls="--", lw=1.2, label=f"{bot_label} (mean {bot_mean:.0f})")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_xlabel("epoch (0 = pretrained actor)")
     ax.set_ylabel("total reward per test episode")
     ax.set_title(title, fontsize=10)
@@ -180,33 +182,77 @@ def plot_eval(path: Path, rows: Sequence[Mapping[str, Any]], title: str,
     _save(fig, path)
 
 
-def plot_diagnostics(path: Path, rows: Sequence[Mapping[str, Any]], title: str = "") -> None:
-    """One small panel per ``diagnostics.csv`` column against the epoch.
+#: The benchmark's methods in the gains figure's order, with their labels.
+GAIN_METHODS = {"pretrained": "pretrained actor (BC)", "dagger": "DAgger",
+                "regq": "regq (the paper's)", "regq_critic": "regq, stronger critic",
+                "td3bc": "TD3+BC (its recipe)", "qfilter": "BC + Q-filter (its recipe)",
+                "ibrl": "IBRL (its recipe)", "sac": "SB3 SAC from scratch (no labels)"}
+#: The references in the gains figure's order (one panel each).
+GAIN_REFERENCES = ("novice", "cautious", "bot")
+
+
+def _number(value: Any) -> float | None:
+    """A summary cell as a float: a CSV's empty string and a missing comparison are None."""
+    return None if value is None or value == "" else float(value)
+
+
+def plot_gains(path: Path, rows: Sequence[Mapping[str, Any]], track: str = "default") -> None:
+    """Each method's paired gain over the reference on ``track``, one panel per reference.
 
     Args:
         path: PNG file to write.
-        rows: ``diagnostics.csv`` rows (an ``epoch`` key and numeric columns; empty cells, as
-            the last round's training columns, are left out of their panel).
-        title: figure title.
+        rows: ``racing_benchmark_summary.csv`` rows (from ``csv.DictReader``, strings, or from
+            ``benchmark.summary_rows``, floats): ``reference``, ``method``, ``track``,
+            ``pct_bot`` and ``gain_vs_reference`` with ``_lo`` and ``_hi``, in points of the
+            default bot's return (its return on the same episode is 100).
+        track: the track whose rows are drawn (``default`` is the training track).
+
+    A point is the IQM over seeds x episodes of (method - reference) per episode, the bar its
+    95% CI. Those CIs are rliable's stratified bootstrap with each episode a stratum, which
+    resamples seeds within an episode, not whole seeds; the caption says so. Raises
+    ``ValueError`` when no row of a known reference has a gain on ``track``.
     """
-    columns = [c for c in rows[0] if c != "epoch"]
-    n_cols = 4
-    n_rows = -(-len(columns) // n_cols)
-    fig, axes = plt.subplots(n_rows, n_cols, figsize=(3.0 * n_cols, 2.1 * n_rows), dpi=90,
-                             squeeze=False)
-    fig.subplots_adjust(left=0.06, right=0.98, bottom=0.08, top=0.9, wspace=0.3, hspace=0.55)
-    for ax, column in zip(axes.flat, columns, strict=False):
-        pts = [(float(r["epoch"]), float(r[column])) for r in rows
-               if r.get(column) not in (None, "")]
-        if pts:
-            ax.plot(*zip(*pts, strict=True), marker="o", ms=3, lw=1.2)
-        ax.set_title(column, fontsize=8)
-        ax.tick_params(labelsize=7)
-        ax.grid(alpha=0.3)
-    for ax in list(axes.flat)[len(columns):]:
-        ax.axis("off")
-    for ax in axes[-1]:
-        ax.set_xlabel("epoch", fontsize=7)
-    if title:
-        fig.suptitle(title, fontsize=9)
-    _save(fig, path, tight=False)  # tight_layout costs seconds on this many panels
+    panels: dict[str, list[tuple[str, float, float, float, float]]] = {}
+    for r in rows:
+        gain = _number(r.get("gain_vs_reference"))
+        if r["track"] != track or gain is None or r["method"] not in GAIN_METHODS:
+            continue
+        lo, hi = _number(r["gain_vs_reference_lo"]), _number(r["gain_vs_reference_hi"])
+        panels.setdefault(r["reference"], []).append(
+            (r["method"], gain, gain if lo is None else lo, gain if hi is None else hi,
+             float(r["pct_bot"])))
+    references = [ref for ref in GAIN_REFERENCES if ref in panels]
+    references += sorted(set(panels) - set(GAIN_REFERENCES))
+    if not references:
+        raise ValueError(f"no row has a gain over its reference on track {track!r}")
+    order = list(GAIN_METHODS)
+    fig, axes = plt.subplots(1, len(references), figsize=(3.9 * len(references) + 1.6, 4.4),
+                             dpi=110, sharey=True, squeeze=False)
+    lows = [p[2] for points in panels.values() for p in points]
+    highs = [p[3] for points in panels.values() for p in points]
+    xlim = (min([*lows, 0.0]) - 4.0, max([*highs, 0.0]) + 14.0)  # room for the % labels
+    for ax, reference in zip(axes[0], references, strict=True):
+        for method, gain, lo, hi, pct in panels[reference]:
+            y = order.index(method)
+            color = "C3" if method in ("regq", "regq_critic") else "C0"
+            ax.errorbar(gain, y, xerr=[[gain - lo], [hi - gain]], fmt="o", color=color,
+                        ms=5, capsize=3, lw=1.4)
+            ax.annotate(f"{pct:.1f}%", (max(hi, 0.0), y), xytext=(5, 0),
+                        textcoords="offset points", va="center", fontsize=8, color="0.3")
+        ax.axvline(0.0, color="k", lw=1.0, ls="--")
+        ax.set_xlim(*xlim)
+        name = "the bot" if reference == "bot" else reference
+        ax.set_title(f"labels from {name}", fontsize=10.5)
+        ax.set_xlabel(f"gain over {name} (points of the bot's return)", fontsize=9)
+        ax.grid(axis="x", alpha=0.3)
+        ax.tick_params(labelsize=9)
+    axes[0][0].set_yticks(range(len(order)), [GAIN_METHODS[m] for m in order])
+    axes[0][0].invert_yaxis()
+    fig.suptitle(f"RegQRacing-v1, {track} track: each method minus the reference it learnt from,"
+                 " paired per episode\n(left of 0: below the reference; grey: the method's % of "
+                 "the default bot)", fontsize=10)
+    fig.text(0.5, 0.01, "point: IQM over seeds x evaluation episodes; bar: 95% CI from rliable's "
+             "stratified bootstrap with episodes as strata\n(it resamples seeds within each "
+             "episode, not whole seeds)", ha="center", fontsize=8.5, color="0.25")
+    fig.tight_layout(rect=(0, 0.07, 1, 1))  # tight_layout leaves room for the suptitle
+    _save(fig, path, tight=False)
