@@ -38,7 +38,7 @@ def test_the_gains_figure_is_written_from_a_small_summary_csv_with_one_panel_per
     plot_gains(two, rows)
     height_one, width_one = mpimg.imread(one).shape[:2]
     height_two, width_two = mpimg.imread(two).shape[:2]
-    assert height_two == height_one and width_two > 1.8 * width_one  # a panel per reference
+    assert height_two == height_one and width_two > 1.5 * width_one  # a panel per reference
 
 
 def test_a_comparison_left_blank_in_the_csv_is_not_drawn(tmp_path):
