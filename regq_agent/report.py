@@ -3,11 +3,14 @@
     python -m regq_agent.run report runs/cpu-alpha0.25-seed0            # also mid-run
     python -m regq_agent.run report runs/m --no-video
 
-A racing run's page holds the epoch curve with every test episode as a dot (the paper's Fig. 3
-style), the bot's and the run's headline figures, the best and the worst test episode of the
-last test round as H.264 video (the checkpoint's actor drives them again from the episodes'
-seeds), the per-epoch diagnostics and the critic's Q(x, a) for the fixed states, the time per
-stage, the config and the provenance (command, version, commit). A MuJoCo run's page holds its
+A racing run's page holds the bot's and the run's headline figures, the result on the fixed
+evaluation set where the run folder has an ``evaluation.json`` (or ``evaluation_<track>.json``),
+the epoch curve with every test episode as a dot (the paper's Fig. 3 style), the best and the
+worst test episode of the last test round as H.264 video (the checkpoint's actor drives them
+again from the episodes' seeds; a round of one episode gets one video and a line saying so),
+the per-epoch diagnostics in four groups (critic, actor, regulariser, data) over the run's
+epochs, the critic's Q(x, a) for the fixed states, the time per stage, the config and the
+provenance (command, version, commit). A MuJoCo run's page holds its
 evaluation curve, its figures, time, config and provenance. A run still in progress gets the page
 of what is there, with a list of what is missing.
 
@@ -55,6 +58,7 @@ h1 { font-size: 1.5em; } h2 { font-size: 1.2em; border-bottom: 1px solid #ddd; }
 table { border-collapse: collapse; margin: .5em 0; }
 td, th { border: 1px solid #ddd; padding: .2em .6em; text-align: left; vertical-align: top; }
 th { background: #f4f4f4; } td.num { text-align: right; font-variant-numeric: tabular-nums; }
+h3 { font-size: 1.05em; margin-bottom: .2em; }
 img { max-width: 100%; } .videos { display: flex; gap: 1em; flex-wrap: wrap; }
 figure { margin: 0; } figcaption { font-size: .9em; color: #555; max-width: 480px; }
 .note { background: #fff8e1; border-left: 4px solid #f0c040; padding: .4em .8em; }
@@ -119,7 +123,7 @@ def write_report(run: str | Path, videos: bool = True, video_steps: int | None =
 # ----------------------------------------------------------------------------------------------
 def _racing_report(run: Path, config: dict[str, Any], videos: bool,
                    video_steps: int | None) -> RunReport:
-    from regq_agent.experiments.plots import plot_diagnostics, plot_epochs
+    from regq_agent.experiments.plots import plot_epochs
     from regq_agent.racing.results import read_metrics
 
     summary = _read_json(run / "summary.json") or {}
@@ -128,33 +132,80 @@ def _racing_report(run: Path, config: dict[str, Any], videos: bool,
     report = RunReport(run, title, [], _status(run, RACING_FILES, "done.json"))
     bot, tests = read_metrics(run) if (run / "metrics.csv").is_file() else ([], [])
     report.section("Results", _racing_figures(summary, bot, tests), _file_links(run))
+    evaluations = _evaluations(run)
+    if evaluations:
+        report.section("The fixed evaluation set", *evaluations)
     if tests:
-        src = "fig3.png"  # the run's own, rewritten with metrics.csv after every test round
-        if not (run / src).is_file():
-            src = f"{ASSETS}/epochs.png"
-            plot_epochs(run / src, {f"alpha={config.get('alpha')}": tests}, bot,
-                        title="total reward of each test episode (dots) and the epoch means")
+        # drawn again from metrics.csv, so a folder whose fig3.png predates the plot's
+        # integer epoch ticks gets them too
+        plot_epochs(report.asset("epochs.png"), {f"alpha={config.get('alpha')}": tests}, bot,
+                    title="total reward of each test episode (dots) and the epoch means",
+                    bot_label=str(config.get("reference", "bot")))
         report.section("Reward per epoch (the paper's Fig. 3)",
-                       f'<p><img src="{src}" alt="total reward per test episode and epoch"></p>',
+                       _img("epochs.png", "total reward per test episode and epoch"),
                        "<p>Epoch 0 is the pretrained actor; the dashed line the mean of the "
                        f"run's reference ({config.get('reference', 'bot')}) over its baseline "
                        "episodes.</p>")
         if videos:
             report.section("The last round's best and worst test episode",
                            _racing_videos(report, tests, video_steps))
-    diagnostics = _read_csv(run / "diagnostics.csv")
-    parts = []
+    epochs = sorted({r.epoch for r in tests})
+    diagnostics = _diagnostics(report, _read_csv(run / "diagnostics.csv"), epochs)
     if diagnostics:
-        plot_diagnostics(report.asset("diagnostics.png"), diagnostics)
-        parts.append(_img("diagnostics.png", "diagnostics per epoch"))
-    if (run / "critic_q.png").is_file():
-        parts.append('<p><img src="critic_q.png" alt="Q(x, a) of the fixed states"></p>')
-    if parts:
-        report.section("Diagnostics and Q(x, a) of the fixed states", *parts)
+        report.section("Diagnostics per epoch", *diagnostics)
+    q_plot = _q_plot(report, config)
+    if q_plot:
+        report.section("Q(x, a) of the fixed states", q_plot)
     report.section("Time per stage", _racing_times(summary))
     report.section("Config", _table(sorted((k, v) for k, v in config.items() if k != "run")))
     report.section("Provenance", _provenance(config.get("run", {})))
     return report
+
+
+def _diagnostics(report: RunReport, rows: Sequence[Mapping[str, str]],
+                 epochs: Sequence[int]) -> list[str]:
+    """One ``<h3>`` and plot per group of ``diagnostics.csv``'s columns, each over the run's
+    ``epochs`` (those of its test rounds and diagnostics rows alike)."""
+    from regq_agent.racing import diagnostics as diag
+
+    if not rows:
+        return []
+    parts = ["<p>Measured after each epoch's test round and updates. A point missing from a "
+             "panel is an epoch without that value: the training means (critic loss, the "
+             "actor's Q term, the regulariser) come from the updates, which the last epoch "
+             "does not have. Q units are the critic's: discounted reward times "
+             "<code>reward_scale</code>.</p>"]
+    for group, columns in diag.grouped_columns(list(rows[0])).items():
+        about = diag.GROUPS.get(group, "columns of diagnostics.csv this page does not know")
+        diag.plot_diagnostics(report.asset(f"diagnostics_{group}.png"), rows, columns, epochs)
+        parts += [f"<h3>{_e(group.capitalize())}: {_e(about)}</h3>",
+                  _img(f"diagnostics_{group}.png", f"{group} diagnostics per epoch")]
+    return parts
+
+
+def _q_plot(report: RunReport, config: Mapping[str, Any]) -> str:
+    """The critic's Q(x, a) curves, drawn again from ``critic_q.csv`` where the folder has it
+    (a folder's own ``critic_q.png`` may predate the plot's telling epochs apart)."""
+    from regq_agent.racing import diagnostics as diag
+
+    rows = _read_csv(report.run / "critic_q.csv")
+    if rows:
+        names = ["steering", "pedal"] if config.get("control") == "steer_pedals" else [
+            "steering"]
+        diag.plot_q_curves(report.asset("critic_q.png"), rows, names=names,
+                           title="Q(x, a) of four fixed states after each epoch's updates, "
+                                 f"alpha {config.get('alpha')}, seed {config.get('seed')}")
+        src = f"{ASSETS}/critic_q.png"
+    elif (report.run / "critic_q.png").is_file():
+        src = "critic_q.png"
+    else:
+        return ""
+    return (f'<p><img src="{src}" alt="Q(x, a) of the fixed states"></p>\n<p>The paper\'s '
+            "Figs. 4-5: the critic's Q over one action for four states of a replay sample "
+            "spread over the reference's steering (hard left to hard right). Each epoch has a "
+            "colour, dark to light, and a line style; the dotted vertical line is the "
+            "reference's action, a dot the actor's. The last epoch has no updates after its "
+            "test round, so its curves are those of the epoch before; the legend says so.</p>")
 
 
 def _racing_figures(summary: Mapping[str, Any], bot: Sequence[Any],
@@ -210,11 +261,12 @@ def _racing_videos(report: RunReport, tests: Sequence[Any], video_steps: int | N
     torch.set_num_threads(cfg.torch_threads)
     last = max(r.epoch for r in tests)
     ranked = sorted((r for r in tests if r.epoch == last), key=lambda r: r.total_reward)
+    picks, why_one = _video_picks(ranked)
     steps = video_steps or cfg.l_testing_episodes
     env = make_env(cfg, steps=steps, render_mode="rgb_array")
     policy = SiameseActorPolicy(net, actor)
     figures = []
-    picks = [("best", ranked[-1])] + ([("worst", ranked[0])] if len(ranked) > 1 else [])
+    (run / ASSETS / "worst.mp4").unlink(missing_ok=True)  # a former page's, if there is one
     for label, row in picks:
         with VideoWriter(report.asset(f"{label}.mp4"), fps=env.metadata["render_fps"]) as video:
             rec = run_episode(env, policy, row.seed, max_steps=steps, on_frame=video.write)
@@ -224,10 +276,97 @@ def _racing_videos(report: RunReport, tests: Sequence[Any], video_steps: int | N
             f"{row.episode}, seed {row.seed}; recorded total reward {row.total_reward:.1f}, "
             f"driven again {rec.total_reward:.1f} over {rec.steps} steps</figcaption></figure>")
     env.close()
-    return (f'<div class="videos">{"".join(figures)}</div>\n<p>Driven again by the actor of '
-            f"the latest checkpoint (stage {_e(stage)}), one episode at a time; the test "
+    one = f'<p class="note">One video: {_e(why_one)}.</p>\n' if why_one else ""
+    return (f'{one}<div class="videos">{"".join(figures)}</div>\n<p>Driven again by the actor '
+            f"of the latest checkpoint (stage {_e(stage)}), one episode at a time; the test "
             "rounds drive their episodes in a batch, so the returns can differ in the last "
             "digits. Mid-run, the checkpoint's actor may be newer than the round shown.</p>")
+
+
+def _video_picks(ranked: Sequence[Any]) -> tuple[list[tuple[str, Any]], str]:
+    """The ``("best", row)`` and ``("worst", row)`` of a round's episodes ranked by return
+    (worst first), and why there is only one where there is (else ``""``)."""
+    best, worst = ranked[-1], ranked[0]
+    if len(ranked) == 1:
+        return [("best", best)], (f"the last test round (epoch {best.epoch}) has a single "
+                                  "test episode, which is both its best and its worst "
+                                  "(n_testing_episodes = 1)")
+    if best.seed == worst.seed:  # driven again from one seed, they are one episode
+        return [("best", best)], (f"the best and the worst test episode of epoch {best.epoch} "
+                                  f"start from the same seed ({best.seed}), so they are the "
+                                  "same episode")
+    return [("best", best), ("worst", worst)], ""
+
+
+# ----------------------------------------------------------------------------------------------
+# the fixed evaluation set
+# ----------------------------------------------------------------------------------------------
+#: ``evaluation.json``'s actors, with their names on the page (``{}``: the reference's name).
+EVALUATED = (("actor", "final actor"), ("pretrained", "pretrained actor"),
+             ("reference", "reference ({})"), ("bot", "bot"))
+#: ``evaluation.json``'s paired gains, with their names on the page.
+GAINS = (("gain_vs_pretrained", "final actor minus the pretrained actor"),
+         ("gain_vs_reference", "final actor minus the reference ({})"))
+
+
+def _evaluations(run: Path) -> list[str]:
+    """A table per ``evaluation.json`` / ``evaluation_<track>.json`` of ``run`` (written by
+    :func:`regq_agent.racing.evaluate.evaluate_run`): each actor's mean return and % of the
+    bot, the paired gains, each with its 95% CI over the run's own episodes."""
+    paths = [run / "evaluation.json", *sorted(run.glob("evaluation_*.json"))]
+    parts = []
+    for path in (p for p in paths if p.is_file()):
+        ev = _read_json(path) or {}
+        stats, returns = ev.get("stats", {}), ev.get("returns", {})
+        ref = str(ev.get("reference", "bot"))
+        evset = ev.get("set", {})
+        k = evset.get("episodes", len(returns.get("actor") or []))
+        boot = ev.get("bootstrap", {})
+        rows = []
+        for key, label in EVALUATED:
+            mean = None if returns.get(key) is None else float(np.mean(returns[key]))
+            pct = {"iqm": 100.0, "iqm_lo": 100.0, "iqm_hi": 100.0, "mean": 100.0} if (
+                key == "bot") else stats.get(f"{key}_pct_bot")
+            name = label.format(ref) + (f", epoch {ev['epoch']}" if key == "actor"
+                                        and "epoch" in ev else "")
+            rows.append([name, _number(mean, ".1f"), _interval(pct), _number(
+                None if pct is None else pct["mean"], ".1f")])
+        gains = [[label.format(ref), _interval(stats.get(key)),
+                  _number(stats[key]["mean"], "+.1f") if key in stats else "-"]
+                 for key, label in GAINS]
+        notes = "".join(f"<li>{_e(str(n))}</li>" for n in ev.get("notes", []))
+        parts += [
+            f"<h3><a href=\"{_e(path.name)}\">{_e(path.name)}</a>: track "
+            f"{_e(str(ev.get('track')))}, {k} episodes from seed {evset.get('seed')}, "
+            f"{ev.get('steps')} steps each</h3>",
+            _grid(("actor", f"mean return over the {k} episodes",
+                   "% of the bot: IQM [95% CI]", "% of the bot: mean"), rows),
+            _grid(("paired gain, points of the bot's return", "IQM [95% CI]", "mean"), gains),
+            f"<p>Each episode is scored against the bot's return on the same start (the bot "
+            f"is 100). The 95% CIs are over this one run's {k} evaluation episodes (a "
+            f"bootstrap of {boot.get('reps', '?')} resamples of the episodes), not over seeds: "
+            "they say how closely these episodes pin down this seed's actor, not how another "
+            "seed would do.</p>" + (f"<ul>{notes}</ul>" if notes else "")]
+    return parts
+
+
+def _interval(est: Mapping[str, float] | None) -> str:
+    if est is None:
+        return "-"
+    return f"{est['iqm']:.1f} [{est['iqm_lo']:.1f}, {est['iqm_hi']:.1f}]"
+
+
+def _number(value: float | None, spec: str) -> str:
+    return "-" if value is None else format(value, spec)
+
+
+def _grid(header: Sequence[str], rows: Iterable[Sequence[str]]) -> str:
+    """A table of text cells under ``header``; the first column is the rows' names."""
+    head = "".join(f"<th>{_e(h)}</th>" for h in header)
+    body = "".join("<tr><th>" + _e(r[0]) + "</th>"
+                   + "".join(f'<td class="num">{_e(c)}</td>' for c in r[1:]) + "</tr>"
+                   for r in rows)
+    return f"<table><tr>{head}</tr>{body}</table>"
 
 
 # ----------------------------------------------------------------------------------------------
