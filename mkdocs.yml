@@ -25,7 +25,17 @@ nav:
   - Run reports: reports.md
   - Regularised DDPG (MuJoCo): mujoco.md
   - Datasets (Minari): datasets.md
-  - Results: results/index.md
+  - Results:
+      - results/index.md
+      - The benchmark: results/benchmark.md
+      - Evaluation protocol and noise floor: results/evaluation-protocol.md
+      - Graded references (measured): results/graded-references.md
+      - Peer recipes: results/peer-recipes.md
+      - Peers on v0: results/peers-v0.md
+      - The RL stage on v0: results/rl-stage-v0.md
+      - The paper preset: results/paper-preset.md
+      - MuJoCo, the paper's Fig. 6: results/mujoco-fig6.md
+      - Videos: results/videos.md
   - Benchmarks: benchmarks.md
   - Design: design.md
   - API reference:
@@ -49,6 +59,8 @@ markdown_extensions:
   - admonition
   - tables
   - attr_list
+  # <details markdown="1">: the results pages fold their history, read on GitHub too
+  - md_in_html
   - toc:
       permalink: true
       # GitHub's anchors, so that a link with an anchor works on GitHub and in the site alike.

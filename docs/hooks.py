@@ -1,9 +1,10 @@
 """MkDocs hooks for the regq site (``hooks:`` in mkdocs.yml; not a page, see ``exclude_docs``).
 
-- The results page (``docs/results/index.md``) includes ``results/README.md`` as a snippet;
-  the files that README links to (plots, CSVs) live in ``results/``, outside ``docs/``, so
-  :func:`on_files` adds each one it links to as ``results/<name>`` in the site, where the
-  README's links (relative to ``results/``) find them.
+- The results pages (``docs/results/*.md``) link to the plots and data they read in the
+  repository's ``results/`` folder, outside ``docs/``, with paths that work on GitHub
+  (``../../results/<name>``). :func:`on_files` adds each file a page links to there as
+  ``results/<name>`` in the site, and :func:`on_page_markdown` rewrites each such link to
+  point at that copy (:func:`site_link`).
 - An API page holds a marker ``<!-- api: PACKAGE -->``; :func:`on_page_markdown` replaces it
   with one mkdocstrings block per public module of that package (not its sub-packages), so a
   module added, moved or renamed needs no edit of the pages.
@@ -16,6 +17,7 @@
 
 from __future__ import annotations
 
+import posixpath
 import re
 from pathlib import Path
 from typing import Any
@@ -90,13 +92,29 @@ def public_modules(package: str, root: Path = ROOT) -> list[str]:
     return [package, *(f"{package}.{m}" for m in modules)]
 
 
+def results_file(page: Path, target: str) -> Path | None:
+    """The file inside ``results/`` that the relative link ``target`` of ``page`` (a path
+    under ``docs/``) names, or None when it names none (a page, or a missing file)."""
+    path = (page.parent / target.split("#", 1)[0]).resolve()
+    if path.is_file() and RESULTS in path.parents and path.suffix != ".md":
+        return path
+    return None
+
+
+def site_link(page_uri: str, path: Path) -> str:
+    """The link from the page at ``page_uri`` (relative to ``docs/``) to the site's copy of
+    ``path``, a file inside ``results/`` (:func:`on_files` puts it at ``results/<name>``)."""
+    uri = f"results/{path.relative_to(RESULTS).as_posix()}"
+    return posixpath.relpath(uri, posixpath.dirname(page_uri) or ".")
+
+
 def on_files(files: Files, config: Any) -> Files:
-    """Add the files that ``results/README.md`` links to (inside ``results/``) to the site."""
-    readme = RESULTS / "README.md"
-    for target in sorted(set(relative_links(readme.read_text()))):
-        path = (RESULTS / target).resolve()
-        if not path.is_file() or RESULTS not in path.parents:
-            continue  # left for mkdocs --strict to report as a broken link
+    """Add every file inside ``results/`` that a docs page links to, as ``results/<name>``."""
+    docs = Path(config["docs_dir"])
+    wanted = {path for page in sorted(docs.rglob("*.md"))
+              for target in relative_links(page.read_text())
+              if (path := results_file(page, target)) is not None}
+    for path in sorted(wanted):
         uri = f"results/{path.relative_to(RESULTS).as_posix()}"
         if files.get_file_from_path(uri) is None:
             files.append(File.generated(config, uri, abs_src_path=str(path)))
@@ -104,11 +122,21 @@ def on_files(files: Files, config: Any) -> Files:
 
 
 def on_page_markdown(markdown: str, page: Any, config: Any, files: Files) -> str:
-    """Expand each ``<!-- api: PACKAGE -->`` marker into mkdocstrings blocks."""
+    """Expand each ``<!-- api: PACKAGE -->`` marker into mkdocstrings blocks, and point each
+    link into ``results/`` at the site's copy of that file."""
     def blocks(match: re.Match[str]) -> str:
         return "\n\n".join(f"::: {name}" for name in public_modules(match.group(1)))
 
-    return _API_MARKER.sub(blocks, markdown)
+    source = Path(config["docs_dir"]) / page.file.src_uri
+
+    def link(match: re.Match[str]) -> str:
+        target = match.group(1)
+        if re.match(r"^[a-z][a-z0-9+.-]*:", target) or target.startswith("#"):
+            return match.group(0)
+        path = results_file(source, target)
+        return match.group(0) if path is None else f"]({site_link(page.file.src_uri, path)})"
+
+    return _LINK.sub(link, _API_MARKER.sub(blocks, markdown))
 
 
 def on_page_content(html: str, page: Any, config: Any, files: Files) -> str:

@@ -11,6 +11,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 DOCS = ROOT / "docs"
+RESULTS = ROOT / "results"
 PACKAGES = ("regq_envs", "regq_agent")
 
 _FENCED = re.compile(r"^(```|~~~).*?^\1", re.MULTILINE | re.DOTALL)
@@ -78,21 +79,69 @@ def test_every_relative_link_resolves_to_a_file_and_heading(path):
         linked = (path.parent / file_part).resolve() if file_part else path
         if not linked.is_file():
             broken.append(f"{target}: no such file")
-        elif path.is_relative_to(DOCS) and not linked.is_relative_to(DOCS):
-            broken.append(f"{target}: outside docs/, so not in the site")
+        elif path.is_relative_to(DOCS) and not linked.is_relative_to(DOCS) and not (
+                linked.is_relative_to(RESULTS) and linked.suffix != ".md"):
+            broken.append(f"{target}: outside docs/ and not a results/ file docs/hooks.py copies")
         elif anchor and linked.suffix == ".md" and anchor not in anchors(linked):
             broken.append(f"{target}: no heading with that anchor")
     assert broken == [], f"{path.relative_to(ROOT)}"
 
 
-def test_the_results_page_includes_results_readme_whose_links_stay_in_results():
-    page = (DOCS / "results" / "index.md").read_text()
-    assert _SNIPPET.findall(page) == ["results/README.md"]
-    results = ROOT / "results"
-    outside = [t for t in relative_links(results / "README.md")
-               if t.partition("#")[0]
-               and not (results / t.partition("#")[0]).resolve().is_relative_to(results)]
-    assert outside == [], "docs/hooks.py only copies files inside results/ into the site"
+def results_pages() -> list[Path]:
+    return sorted((DOCS / "results").glob("*.md"))
+
+
+def linked_pages(path: Path) -> set[Path]:
+    return {(path.parent / t.partition("#")[0]).resolve() for t in relative_links(path)
+            if t.partition("#")[0].endswith(".md")}
+
+
+def test_the_results_index_and_results_readme_link_every_results_page_which_the_nav_lists():
+    pages = [p for p in results_pages() if p.name != "index.md"]
+    assert len(pages) >= 8
+    for index in (DOCS / "results" / "index.md", RESULTS / "README.md"):
+        assert sorted(set(pages) - linked_pages(index)) == [], index.relative_to(ROOT)
+    nav = nav_pages()
+    assert [f"results/{p.name}" for p in results_pages()] == sorted(
+        p for p in nav if p.startswith("results/"))
+    assert nav.index("results/benchmark.md") == nav.index("results/index.md") + 1, \
+        "the section leads with the benchmark"
+
+
+@pytest.mark.parametrize("path", results_pages(), ids=lambda p: p.name)
+def test_a_results_page_is_150_lines_or_fewer_before_its_folded_history(path):
+    text = path.read_text()
+    main, *folds = text.split('<details markdown="1">')
+    assert len(main.splitlines()) <= 150
+    assert all("</details>" in f and f.lstrip().startswith("<summary>") for f in folds)
+    assert text.count("<details") == text.count("</details>") == len(folds)
+    if folds:
+        assert text.rstrip().endswith("</details>"), "the history is folded at the page's end"
+
+
+def headlines(text: str) -> list[str]:
+    """The items of a page's ``## Headlines`` list (numbered or bulleted), link targets cut."""
+    section = text.split("## Headlines", 1)[1].split("\n## ", 1)[0]
+    items = re.split(r"\n(?=(?:\d+\.|-) )", section)
+    return [re.sub(r"\]\([^)]*\)", "]", i.split(" ", 1)[1]) for i in items
+            if re.match(r"(?:\d+\.|-) ", i)]
+
+
+@pytest.mark.parametrize("page", ["results/index.md", "index.md"])
+def test_every_headline_is_60_words_or_fewer(page):
+    items = headlines((DOCS / page).read_text())
+    assert len(items) >= 5
+    assert [i[:40] for i in items if len(i.split()) > 60] == []
+
+
+def test_the_readme_shows_the_results_figure_with_at_most_five_lines_beneath_it():
+    text = (ROOT / "README.md").read_text()
+    section = text.split("\n## Results\n", 1)[1].split("\n## ", 1)[0]
+    figure = "results/racing_benchmark_gains.png"
+    assert f"]({figure})" in section and (ROOT / figure).is_file()
+    beneath = section.split(f"]({figure})", 1)[1].strip().splitlines()
+    assert 1 <= len(beneath) <= 5
+    assert "docs/results/index.md" in section
 
 
 def test_the_api_reference_has_a_page_for_every_package():
