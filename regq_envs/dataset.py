@@ -1,6 +1,6 @@
 """Record a reference actor's episodes as a Minari dataset (Farama's offline-RL format).
 
-    python -m regq_envs.dataset --env RegQRacing-v0 --episodes 10 --policy reference \
+    python -m regq_envs.dataset --env RegQRacing-v1 --episodes 10 --policy reference \
         --steer-noise 0.04 --dataset-id regq/racing-default-bot-v0 --seed 0
     python -m regq_envs.dataset --env RegQHalfCheetah-v5 --episodes 5 --action-noise 0.1 \
         --dataset-id regq/halfcheetah-reference-v0

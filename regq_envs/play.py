@@ -1,6 +1,7 @@
-"""Drive ``RegQRacing-v0`` with the bot or random actions; record MP4 video and PNG views.
+"""Drive ``RegQRacing-v1`` with the bot or random actions; record MP4 video and PNG views.
 
     python -m regq_envs.play                      # bot, default track, 3000 steps -> videos/
+    python -m regq_envs.play --env RegQRacing-v0  # v0's rules (the bot drives the same)
     python -m regq_envs.play --policy random --steps 600 --track technical
     python -m regq_envs.play --episodes 5 --no-video   # the bot's Table-II-style returns
 
@@ -22,12 +23,15 @@ import numpy as np
 
 import regq_envs  # noqa: F401  (registers the ids)
 from regq_envs.atomic import write_json
+from regq_envs.registration import RACING_ID, RACING_V1_ID
 from regq_envs.rollout import RandomPolicy, reference_policy, run_episode
 from regq_envs.video import VideoWriter
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--env", choices=(RACING_V1_ID, RACING_ID), default=RACING_V1_ID,
+                        help="the racing id (default: the benchmark's, %(default)s)")
     parser.add_argument("--policy", choices=("bot", "random"), default="bot")
     parser.add_argument("--track", default="default",
                         help="shipped name, track file or procedural:SEED")
@@ -42,7 +46,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.steps < 1 or args.episodes < 1:
         parser.error("--steps and --episodes must be >= 1")
 
-    env = gym.make("RegQRacing-v0", track=args.track, control=args.control,
+    env = gym.make(args.env, track=args.track, control=args.control,
                    max_episode_steps=args.steps, render_mode="rgb_array")
     track_name = env.unwrapped.track.name
     name = f"{args.policy}_{Path(str(track_name)).stem.replace(':', '_')}"
@@ -69,8 +73,8 @@ def main(argv: list[str] | None = None) -> int:
         results.append(res)
         print(json.dumps(res))
     totals = np.array([r["total_reward"] for r in results])
-    summary = {"policy": args.policy, "track": str(track_name), "steps": args.steps,
-               "episodes": results, "mean": round(float(totals.mean()), 2),
+    summary = {"env": args.env, "policy": args.policy, "track": str(track_name),
+               "steps": args.steps, "episodes": results, "mean": round(float(totals.mean()), 2),
                "max": round(float(totals.max()), 2)}
     print(f"total reward over {len(results)} episode(s): mean {summary['mean']:.1f}, "
           f"max {summary['max']:.1f}")

@@ -1,15 +1,18 @@
 """Gymnasium ids that ``import regq_envs`` registers.
 
 Gymnasium 1.x has no entry-point plugins, so registering on import is the convention;
-``gym.make("regq_envs:RegQRacing-v0")`` imports this package first and so works without it.
+``gym.make("regq_envs:RegQRacing-v1")`` imports this package first and so works without it.
 """
 
 from __future__ import annotations
 
 import gymnasium as gym
 
+#: The racing env's first id, kept unchanged for old results (Gymnasium warns that it is out of
+#: date when it is made).
 RACING_ID = "RegQRacing-v0"
-#: The racing benchmark's id: only progress may pay (see ``RegQRacing``'s Version History).
+#: The racing benchmark's id: wrong-way steps earn nothing and 2 s of them are recovered (see
+#: ``RegQRacing``'s Rewards and Version History). The default id of every regq_envs path.
 RACING_V1_ID = "RegQRacing-v1"
 #: What v1 sets beside v0's defaults.
 RACING_V1_KWARGS = {"wrong_way_pays": False, "wrong_way_window_s": 2.0}

@@ -9,7 +9,7 @@ method, that is called after each ``env.reset`` (to seed its noise or clear its 
 
 >>> import gymnasium as gym
 >>> import regq_envs
->>> env = gym.make("RegQRacing-v0", max_episode_steps=20)
+>>> env = gym.make("RegQRacing-v1", max_episode_steps=20)
 >>> [rec] = run_episodes(env, reference_policy, seeds=[0])
 >>> rec.steps, rec.recoveries
 (20, 0)

@@ -2,8 +2,12 @@
 
     from regq_envs.sb3 import RacingVecEnv
     from stable_baselines3 import PPO
-    venv = RacingVecEnv(num_envs=8, num_workers=2)          # RegQRacing-v0's kwargs also work
-    PPO("CnnPolicy", venv, n_steps=128).learn(10_000)
+    with RacingVecEnv(num_envs=8, num_workers=2) as venv:  # RegQRacing-v1; its kwargs work
+        PPO("CnnPolicy", venv, n_steps=128).learn(10_000)
+    RacingVecEnv(num_envs=8, env_id="RegQRacing-v0")  # v0's rules, for old results
+
+The cars follow ``env_id``'s rules: its registered kwargs (v1's ``wrong_way_pays=False,
+wrong_way_window_s=2.0``), under any given here.
 
 SB3 resets an ended episode within the same step and reports its last observation in
 ``infos[i]["terminal_observation"]`` (and ``"TimeLimit.truncated"``); this adapter runs the
@@ -15,31 +19,47 @@ from __future__ import annotations
 
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode
 from numpy.typing import NDArray
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
 from regq_envs.racing.vector import RegQRacingVectorEnv
+from regq_envs.registration import RACING_ID, RACING_V1_ID
+
+#: The ids whose cars ``RacingVecEnv`` drives.
+RACING_IDS = (RACING_V1_ID, RACING_ID)
 
 __all__ = ["RacingVecEnv"]
 
 
 class RacingVecEnv(VecEnv):
-    """``num_envs`` racing cars (optionally over ``num_workers`` processes) for SB3.
+    """``num_envs`` racing cars of ``env_id`` (optionally over ``num_workers`` processes) for SB3.
 
     Args:
         num_envs: N cars.
         num_workers: processes that step the cars, this one included (see
             :class:`~regq_envs.racing.vector.RegQRacingVectorEnv`).
-        max_episode_steps: truncation length (the registered 3000 by default).
-        **kwargs: ``RegQRacing``'s arguments.
+        max_episode_steps: truncation length (3000 by default, as both ids register;
+            ``None``: none).
+        env_id: the racing id whose rules the cars follow: ``"RegQRacing-v1"`` (the
+            benchmark's, the default) or ``"RegQRacing-v0"``.
+        **kwargs: ``RegQRacing``'s arguments, over ``env_id``'s registered ones.
+
+    Raises:
+        ValueError: ``env_id`` is not a racing id.
     """
 
     def __init__(self, num_envs: int, num_workers: int = 1, max_episode_steps: int | None = 3000,
-                 **kwargs: Any) -> None:
+                 *, env_id: str = RACING_V1_ID, **kwargs: Any) -> None:
+        if env_id not in RACING_IDS:
+            raise ValueError(f"env_id must be one of {', '.join(RACING_IDS)}, got {env_id!r}")
+        spec = gym.spec(env_id)
+        self.env_id = env_id  #: the id whose rules the cars follow
         self.venv = RegQRacingVectorEnv(num_envs, num_workers, max_episode_steps,
-                                        autoreset_mode=AutoresetMode.SAME_STEP, **kwargs)
+                                        autoreset_mode=AutoresetMode.SAME_STEP,
+                                        **{**spec.kwargs, **kwargs})
         super().__init__(num_envs, self.venv.single_observation_space,
                          self.venv.single_action_space)
         self._actions: NDArray[np.float32] | None = None
@@ -77,6 +97,13 @@ class RacingVecEnv(VecEnv):
 
     def close(self) -> None:
         self.venv.close()
+
+    def __enter__(self) -> RacingVecEnv:
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        """Close the cars (workers and shared memory) when a ``with`` block ends."""
+        self.close()
 
     def _cars(self, indices: VecEnvIndices) -> list[Any]:
         cars = self.venv._cars

@@ -20,11 +20,11 @@ def _datasets_in_tmp(tmp_path, monkeypatch):
 
 
 def test_racing_dataset_reads_back_with_the_env_s_own_labels():
-    ds = record("RegQRacing-v0", 2, "regq/racing-tiny-v0", steer_noise=0.04, seed=3,
+    ds = record("RegQRacing-v1", 2, "regq/racing-tiny-v0", steer_noise=0.04, seed=3,
                 max_steps=25, env_kwargs=TRAINER_ENV)
     back = load("regq/racing-tiny-v0")
     assert back.total_episodes == 2 and back.total_steps == 50 == ds.total_steps
-    env = gym.make("RegQRacing-v0", max_episode_steps=25, **TRAINER_ENV)
+    env = gym.make("RegQRacing-v1", max_episode_steps=25, **TRAINER_ENV)
     assert back.observation_space == env.observation_space
     assert back.action_space == env.action_space
     for k, ep in enumerate(back.iterate_episodes()):
@@ -54,7 +54,7 @@ def test_mujoco_dataset_with_the_shipped_reference():
 
 def test_bad_ids_and_missing_datasets_are_named(capsys):
     with pytest.raises(DatasetError, match="malformed dataset id"):
-        record("RegQRacing-v0", 1, "no slash or version!", max_steps=5)
+        record("RegQRacing-v1", 1, "no slash or version!", max_steps=5)
     with pytest.raises(DatasetError, match="no local Minari dataset 'regq/absent-v0'"):
         load("regq/absent-v0")
     with pytest.raises(DatasetError, match="info\\['reference_action'\\]"):
@@ -64,10 +64,10 @@ def test_bad_ids_and_missing_datasets_are_named(capsys):
 
 
 def test_an_existing_dataset_is_not_overwritten_silently():
-    record("RegQRacing-v0", 1, "regq/racing-once-v0", max_steps=5)
+    record("RegQRacing-v1", 1, "regq/racing-once-v0", max_steps=5)
     with pytest.raises(DatasetError, match="exists; pass --overwrite"):
-        record("RegQRacing-v0", 1, "regq/racing-once-v0", max_steps=5)
-    assert record("RegQRacing-v0", 1, "regq/racing-once-v0", max_steps=6,
+        record("RegQRacing-v1", 1, "regq/racing-once-v0", max_steps=5)
+    assert record("RegQRacing-v1", 1, "regq/racing-once-v0", max_steps=6,
                   overwrite=True).total_steps == 6
 
 
@@ -80,7 +80,7 @@ def test_the_racing_trainer_reads_its_supervised_dataset_from_minari(tmp_path):
     cfg = TINY.replace(dataset_id="regq/racing-train-v0")
     kwargs = {"steer_range": cfg.steer_range, "bot_steer_limit": cfg.bot_steer_limit,
               "obs_size": cfg.image_size}
-    record("RegQRacing-v0", 2, cfg.dataset_id, steer_noise=0.04, max_steps=20,
+    record("RegQRacing-v1", 2, cfg.dataset_id, steer_noise=0.04, max_steps=20,
            env_kwargs=kwargs)
     data = collect_dataset(cfg)
     assert data["frames"].shape == (40, cfg.image_size, cfg.image_size, 3)
@@ -91,7 +91,7 @@ def test_the_racing_trainer_reads_its_supervised_dataset_from_minari(tmp_path):
     assert summary["epochs_tested"] == cfg.epochs + 1
     with np.load(tmp_path / "run" / "dataset.npz") as z:
         np.testing.assert_array_equal(z["frames"], data["frames"])
-    record("RegQRacing-v0", 1, "regq/racing-other-env-v0", max_steps=5)  # env defaults
+    record("RegQRacing-v1", 1, "regq/racing-other-env-v0", max_steps=5)  # env defaults
     with pytest.raises(DatasetError, match=r"recorded on another env .*steer_range"):
         collect_dataset(cfg.replace(dataset_id="regq/racing-other-env-v0"))
 

@@ -10,7 +10,7 @@ from regq_envs.rollout import reference_policy, run_episode
 
 
 def test_default_start_is_unchanged_by_an_empty_options_dict():
-    env = gym.make("RegQRacing-v0")
+    env = gym.make("RegQRacing-v1")
     a, info_a = env.reset(seed=3)
     b, info_b = env.reset(seed=3, options={})
     c, _ = env.reset(seed=3, options={"start_progress": 0.0})
@@ -19,7 +19,7 @@ def test_default_start_is_unchanged_by_an_empty_options_dict():
 
 
 def test_start_progress_places_the_car_at_that_fraction_of_the_lap():
-    env = gym.make("RegQRacing-v0")
+    env = gym.make("RegQRacing-v1")
     env.reset(seed=0, options={"start_progress": 0.5})
     track = env.unwrapped.track
     x, y = env.unwrapped.car.body.position
@@ -30,7 +30,7 @@ def test_start_progress_places_the_car_at_that_fraction_of_the_lap():
 
 
 def test_episodes_from_a_start_along_the_lap_are_seeded_and_drive():
-    env = gym.make("RegQRacing-v0", max_episode_steps=200)
+    env = gym.make("RegQRacing-v1", max_episode_steps=200)
     opts = {"start_progress": 0.3}
     a = run_episode(env, reference_policy, 5, options=opts)
     b = run_episode(env, reference_policy, 5, options=opts)
@@ -38,15 +38,29 @@ def test_episodes_from_a_start_along_the_lap_are_seeded_and_drive():
     assert a.total_reward > 200 * 5.0  # it drives off from rest
 
 
-@pytest.mark.parametrize("bad", [1.0, -0.1, float("nan"), "half", True])
+@pytest.mark.parametrize("number", [np.float32, np.float64, np.int64])
+def test_numpy_numbers_start_where_python_numbers_do(number):
+    env = gym.make("RegQRacing-v1")
+    for frac in (0.5, 0.0) if number is not np.int64 else (0,):
+        want, want_info = env.reset(seed=2, options={"start_progress": frac})
+        got, got_info = env.reset(seed=np.int64(2), options={"start_progress": number(frac)})
+        np.testing.assert_array_equal(got, want)
+        assert got_info["distance_to_centre_m"] == want_info["distance_to_centre_m"]
+    [first, second] = evaluation_set(np.int64(2), seed=np.int64(100))
+    assert (first.seed, second.seed, second.options["start_progress"]) == (100, 101, 0.5)
+    assert type(first.seed) is int
+
+
+@pytest.mark.parametrize("bad", [1.0, -0.1, float("nan"), float("inf"), np.float32("nan"),
+                                 np.float64(1.0), "half", True, np.bool_(False), None])
 def test_a_bad_start_progress_is_refused_by_name(bad):
-    env = gym.make("RegQRacing-v0")
+    env = gym.make("RegQRacing-v1")
     with pytest.raises(ValueError, match="start_progress"):
         env.reset(seed=0, options={"start_progress": bad})
 
 
 def test_an_unknown_reset_option_is_refused_by_name():
-    env = gym.make("RegQRacing-v0")
+    env = gym.make("RegQRacing-v1")
     with pytest.raises(ValueError, match="start_lap"):
         env.reset(seed=0, options={"start_lap": 2})
 

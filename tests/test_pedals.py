@@ -48,10 +48,9 @@ F = 6
 
 
 # ---------------------------------------------------------------------------------- config
-def test_the_defaults_are_the_paper_s_steering_on_v0_with_the_bot():
+def test_the_defaults_are_the_paper_s_steering_with_the_bot():
     for cfg in PRESETS.values():
-        assert (cfg.env_id, cfg.control, cfg.reference, cfg.boundary_mode) == (
-            "RegQRacing-v0", "steer", "bot", "corners")
+        assert (cfg.control, cfg.reference, cfg.boundary_mode) == ("steer", "bot", "corners")
         assert cfg.action_dim == 1 and cfg.action_names == ("steer",)
     assert PEDALS.action_dim == 2 and PEDALS.action_names == ("steer", "pedal")
 
@@ -121,7 +120,7 @@ def test_a_default_run_builds_the_env_it_always_built():
                                     "bot_steer_limit": 0.25}
     env = make_env(TINY)
     assert "control" not in env.spec.kwargs and "reference" not in env.spec.kwargs
-    assert env.spec.id == "RegQRacing-v0" and env.action_space.shape == (1,)
+    assert env.spec.id == "RegQRacing-v1" and env.action_space.shape == (1,)  # smoke's id
     assert run_env_kwargs(TINY.replace(reference="novice"))["reference"] == "novice"
     pedals = make_env(PEDALS)
     assert pedals.spec.kwargs["control"] == "steer_pedals"
@@ -239,9 +238,9 @@ def test_minari_datasets_must_be_recorded_with_the_run_s_control(tmp_path, monke
 
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
     kwargs = run_env_kwargs(TINY)
-    record("RegQRacing-v0", 1, "regq/pedals-v0", max_steps=6,
+    record(TINY.env_id, 1, "regq/pedals-v0", max_steps=6,
            env_kwargs={**kwargs, "control": "steer_pedals"})
-    record("RegQRacing-v0", 1, "regq/steer-v0", max_steps=6, env_kwargs=kwargs)
+    record(TINY.env_id, 1, "regq/steer-v0", max_steps=6, env_kwargs=kwargs)
     data = greedy.collect_dataset(PEDALS.replace(dataset_id="regq/pedals-v0"))
     assert data["labels"].shape == data["actions"].shape == (6, 2)
     assert greedy.collect_dataset(TINY.replace(dataset_id="regq/steer-v0"))["labels"].shape == (
@@ -252,9 +251,10 @@ def test_minari_datasets_must_be_recorded_with_the_run_s_control(tmp_path, monke
     with pytest.raises(DatasetError, match="recorded with control 'steer', this run has "
                                            "--control steer_pedals"):
         greedy.collect_dataset(PEDALS.replace(dataset_id="regq/steer-v0"))
-    with pytest.raises(DatasetError, match="recorded on RegQRacing-v0, this run's env is "
-                                           "RegQRacing-v1"):
-        greedy.collect_dataset(TINY.replace(dataset_id="regq/steer-v0", env_id="RegQRacing-v1"))
+    # a v0 run on purpose: a dataset of the other id is refused, naming both
+    with pytest.raises(DatasetError, match="recorded on RegQRacing-v1, this run's env is "
+                                           "RegQRacing-v0"):
+        greedy.collect_dataset(TINY.replace(dataset_id="regq/steer-v0", env_id="RegQRacing-v0"))
 
 
 # ---------------------------------------------------------------------------------- diagnostics

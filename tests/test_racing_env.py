@@ -1,4 +1,5 @@
-"""Contract tests of RegQRacing-v0: Gymnasium API, determinism, info, recovery, laps, reuse."""
+"""Contract tests of RegQRacing-v1 (the benchmark's id; the class itself has v0's defaults):
+Gymnasium API, determinism, info, recovery, laps, reuse."""
 
 from __future__ import annotations
 
@@ -29,14 +30,14 @@ CONFIGS = [
 
 @pytest.mark.parametrize("kwargs", CONFIGS, ids=lambda k: "-".join(map(str, k.values())))
 def test_check_env_without_warnings(kwargs):
-    env = gym.make("RegQRacing-v0", **kwargs).unwrapped
+    env = gym.make("RegQRacing-v1", **kwargs).unwrapped
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         check_env(env, skip_render_check=False)
 
 
 def test_make_without_import_prefix():
-    env = gym.make("regq_envs:RegQRacing-v0")
+    env = gym.make("regq_envs:RegQRacing-v1")
     obs, _ = env.reset(seed=0)
     assert obs.shape == (96, 96, 3) and obs.dtype == np.uint8
     assert env.spec.max_episode_steps == 3000
@@ -64,15 +65,15 @@ def assert_same(h1, h2):
 
 @pytest.mark.parametrize("control", ["steer", "steer_pedals"])
 def test_same_seed_same_episode_and_different_seed_differs(control):
-    h1 = rollout(gym.make("RegQRacing-v0", control=control), 3, 300)
-    h2 = rollout(gym.make("RegQRacing-v0", control=control), 3, 300)
+    h1 = rollout(gym.make("RegQRacing-v1", control=control), 3, 300)
+    h2 = rollout(gym.make("RegQRacing-v1", control=control), 3, 300)
     assert_same(h1, h2)
-    h3 = rollout(gym.make("RegQRacing-v0", control=control), 4, 300)
+    h3 = rollout(gym.make("RegQRacing-v1", control=control), 4, 300)
     assert any(not np.array_equal(a[0], b[0]) for a, b in zip(h1, h3, strict=True))
 
 
 def test_reset_with_seed_repeats_after_other_episodes():
-    env = gym.make("RegQRacing-v0")
+    env = gym.make("RegQRacing-v1")
     first = rollout(env, 11, 100)
     rollout(env, 12, 250)
     assert_same(first, rollout(env, 11, 100))
@@ -125,7 +126,7 @@ def test_pickle_roundtrip():
 
 @pytest.mark.parametrize("control", ["steer", "steer_pedals"])
 def test_info_contract_and_reward_parts(control):
-    env = gym.make("RegQRacing-v0", control=control)
+    env = gym.make("RegQRacing-v1", control=control)
     obs, info = env.reset(seed=0)
     assert info.keys() >= INFO_KEYS
     env.action_space.seed(0)
@@ -137,7 +138,7 @@ def test_info_contract_and_reward_parts(control):
         assert env.action_space.contains(ref)
         parts = sum(v for k, v in info.items() if k.startswith("reward_"))
         assert reward == pytest.approx(parts, abs=0.0)
-        assert reward >= 0.0 and reward == info["speed_mps"]
+        assert reward >= 0.0 and reward == (0.0 if info["wrong_way"] else info["speed_mps"])
         assert 0.0 <= info["progress"] <= 1.0
         assert terminated is False
 
@@ -194,8 +195,8 @@ def test_car_steered_into_wall_is_recovered_onto_track():
 def test_paper_steering_setting_drives_the_bot_identically():
     """steer_range=1 with the bot clipped to a quarter of the lock (the paper's setting) is the
     default env in other action units: same car motion, reference actions divided by 4."""
-    quarter = gym.make("RegQRacing-v0", max_episode_steps=400)
-    full = gym.make("RegQRacing-v0", steer_range=1.0, bot_steer_limit=0.25, max_episode_steps=400)
+    quarter = gym.make("RegQRacing-v1", max_episode_steps=400)
+    full = gym.make("RegQRacing-v1", steer_range=1.0, bot_steer_limit=0.25, max_episode_steps=400)
     _, info_q = quarter.reset(seed=3)
     _, info_f = full.reset(seed=3)
     saturated = 0
@@ -212,7 +213,7 @@ def test_paper_steering_setting_drives_the_bot_identically():
 
 @pytest.mark.parametrize("track", ["default", "technical", "flowing"])
 def test_bot_laps_every_shipped_track_without_recovery(track):
-    env = gym.make("RegQRacing-v0", track=track, max_episode_steps=4000)
+    env = gym.make("RegQRacing-v1", track=track, max_episode_steps=4000)
     obs, info = env.reset(seed=0)
     total = 0.0
     lap_step = None
@@ -260,14 +261,14 @@ def test_random_steps_never_leave_the_world(control):
 
 
 def test_procedural_track_id():
-    env = gym.make("RegQRacing-v0", track="procedural:5")
+    env = gym.make("RegQRacing-v1", track="procedural:5")
     obs, info = env.reset(seed=0)
     assert env.unwrapped.track.name == "procedural-5"
     assert 3000 < env.unwrapped.track.length_m < 5000
 
 
 def test_render_rgb_array():
-    env = gym.make("RegQRacing-v0", render_mode="rgb_array")
+    env = gym.make("RegQRacing-v1", render_mode="rgb_array")
     env.reset(seed=0)
     frame = env.render()
     assert frame.shape == (480, 480, 3) and frame.dtype == np.uint8
@@ -275,7 +276,7 @@ def test_render_rgb_array():
 
 
 def test_async_vector_env():
-    envs = gym.vector.AsyncVectorEnv([lambda: gym.make("RegQRacing-v0")] * 2)
+    envs = gym.vector.AsyncVectorEnv([lambda: gym.make("RegQRacing-v1")] * 2)
     obs, info = envs.reset(seed=[0, 1])
     assert obs.shape == (2, 96, 96, 3)
     assert info["reference_action"].shape == (2, 1)
@@ -289,7 +290,7 @@ def test_stable_baselines3_checker_and_ppo_cnn():
     sb3 = pytest.importorskip("stable_baselines3")
     from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
-    env = gym.make("RegQRacing-v0")
+    env = gym.make("RegQRacing-v1")
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         sb3_check_env(env, warn=True)

@@ -39,7 +39,8 @@ def _drive(env: gym.Env, seed: int, steps: int, action_seed: int = 0) -> list[tu
 
 
 @pytest.mark.parametrize(("kwargs", "digest", "ret"), RECORDED[:2], ids=["steer", "steer_pedals"])
-def test_reference_bot_named_explicitly_is_the_recorded_default(kwargs, digest, ret):
+def test_reference_bot_named_explicitly_is_v0_s_recorded_default(kwargs, digest, ret):
+    # v0 on purpose: the fingerprints were recorded on it (tests/test_racing_fingerprint.py)
     got_digest, got_ret, _ = fingerprint(gym.make("RegQRacing-v0", reference="bot", **kwargs))
     assert (got_digest, got_ret) == (digest, ret)
 
@@ -55,7 +56,7 @@ def test_a_bad_reference_name_is_refused_naming_the_choices():
 
 @pytest.mark.parametrize("control", ["steer", "steer_pedals"])
 def test_only_the_labels_change_with_the_reference(control):
-    runs = {name: _drive(gym.make("RegQRacing-v0", control=control, obs_type="state",
+    runs = {name: _drive(gym.make("RegQRacing-v1", control=control, obs_type="state",
                                   reference=name), 4, 200) for name in REFERENCES}
     bot = runs["bot"]
     for name in ("cautious", "novice"):
@@ -111,7 +112,7 @@ def test_the_novice_is_the_bot_late_and_laggy_by_hand_computed_steps():
 
 
 def test_the_novice_is_seeded_by_reset_and_forgets_on_reset():
-    env = gym.make("RegQRacing-v0", control="steer_pedals", obs_type="state",
+    env = gym.make("RegQRacing-v1", control="steer_pedals", obs_type="state",
                    reference="novice")
     first = _drive(env, 5, 150)
     _drive(env, 6, 90)
@@ -125,14 +126,14 @@ def test_the_novice_is_seeded_by_reset_and_forgets_on_reset():
 
 
 def test_the_novice_labels_stay_within_the_bots_limits():
-    env = gym.make("RegQRacing-v0", control="steer_pedals", obs_type="state",
+    env = gym.make("RegQRacing-v1", control="steer_pedals", obs_type="state",
                    reference="novice", steer_range=1.0, bot_steer_limit=0.25)
     labels = np.array([x[2] for x in _drive(env, 0, 300)])
     assert np.abs(labels[:, 0]).max() <= 0.25 and np.abs(labels[:, 1]).max() <= 1.0
 
 
 def test_a_pickled_novice_env_replays_a_seeded_episode():
-    env = gym.make("RegQRacing-v0", control="steer_pedals", obs_type="state",
+    env = gym.make("RegQRacing-v1", control="steer_pedals", obs_type="state",
                    reference="novice")
     _drive(env, 1, 30)
     clone = pickle.loads(pickle.dumps(env))

@@ -8,6 +8,7 @@ from gymnasium.vector import AutoresetMode, SyncVectorEnv
 import regq_envs  # noqa: F401
 from regq_envs.racing.infos import concat_columns, info_columns, pack_columns, stack_columns
 from regq_envs.racing.vector import RegQRacingVectorEnv, _Slots
+from regq_envs.registration import RACING_V1_KWARGS
 
 KW = {"obs_size": 48}
 
@@ -36,10 +37,10 @@ def _assert_same_step(a, b):
 @pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
 def test_same_trajectories_as_n_single_envs_across_autoresets(workers, mode):
     n = 3
-    ours = gym.make_vec("RegQRacing-v0", num_envs=n, vectorization_mode="vector_entry_point",
+    ours = gym.make_vec("RegQRacing-v1", num_envs=n, vectorization_mode="vector_entry_point",
                         max_episode_steps=40, num_workers=workers, autoreset_mode=mode, **KW)
     assert isinstance(ours.unwrapped, RegQRacingVectorEnv)
-    ref = SyncVectorEnv([lambda: gym.make("RegQRacing-v0", max_episode_steps=40, **KW)
+    ref = SyncVectorEnv([lambda: gym.make("RegQRacing-v1", max_episode_steps=40, **KW)
                          for _ in range(n)], autoreset_mode=mode)
     assert ours.observation_space == ref.observation_space
     assert ours.action_space == ref.action_space
@@ -72,8 +73,8 @@ def test_bad_arguments_are_named():
 
 @pytest.mark.parametrize("workers", [1, 2])
 def test_bad_actions_are_named_and_out_of_range_ones_clipped(workers):
-    envs = RegQRacingVectorEnv(3, num_workers=workers, **KW)
-    ref = SyncVectorEnv([lambda: gym.make("RegQRacing-v0", **KW) for _ in range(3)])
+    envs = RegQRacingVectorEnv(3, num_workers=workers, **KW, **RACING_V1_KWARGS)
+    ref = SyncVectorEnv([lambda: gym.make("RegQRacing-v1", **KW) for _ in range(3)])
     envs.reset(seed=4)
     ref.reset(seed=4)
     with pytest.raises(ValueError, match=r"finite; cars \[1\]"):
@@ -93,7 +94,7 @@ def test_bad_actions_are_named_and_out_of_range_ones_clipped(workers):
 def test_a_workers_error_is_raised_here_with_its_car_and_leaves_no_reply_behind():
     from gymnasium.error import Error
 
-    envs = RegQRacingVectorEnv(4, num_workers=2, **KW)
+    envs = RegQRacingVectorEnv(4, num_workers=2, **KW, **RACING_V1_KWARGS)
     with pytest.raises(Error, match="-5") as err:  # car 2 lives in the worker
         envs.reset(seed=[0, 1, -5, 3])
     assert "worker 1 (cars 2-3)" in err.value.__notes__[0]
@@ -101,7 +102,7 @@ def test_a_workers_error_is_raised_here_with_its_car_and_leaves_no_reply_behind(
     with pytest.raises(Error, match="-1"):  # this process's own group fails first
         envs.reset(seed=[-1, 1, 2, 3])
     # every reply of the failed calls was read: the next reset and step are the single envs'
-    ref = SyncVectorEnv([lambda: gym.make("RegQRacing-v0", **KW) for _ in range(4)])
+    ref = SyncVectorEnv([lambda: gym.make("RegQRacing-v1", **KW) for _ in range(4)])
     (a_obs, a_info), (b_obs, b_info) = envs.reset(seed=7), ref.reset(seed=7)
     _assert_same_step((a_obs, 0, 0, 0, a_info), (b_obs, 0, 0, 0, b_info))
     actions = np.full((4, 1), 0.2, np.float32)
@@ -215,7 +216,7 @@ def test_forked_workers_start_after_the_parent_used_its_thread_pools():
         "big = np.zeros((2000, 2000, 3), np.uint8)\n"
         "for _ in range(5):\n"
         "    cv2.warpAffine(big, np.eye(2, 3), (2000, 2000))\n"
-        "envs = gym.make_vec('RegQRacing-v0', num_envs=2, vectorization_mode="
+        "envs = gym.make_vec('RegQRacing-v1', num_envs=2, vectorization_mode="
         "'vector_entry_point', num_workers=2, obs_size=48)\n"
         "envs.reset(seed=0)\n"
         "envs.step(np.zeros((2, 1), np.float32))\n"
@@ -230,8 +231,8 @@ def test_forked_workers_start_after_the_parent_used_its_thread_pools():
 def test_spawned_workers_give_the_same_steps():
     kw = {"num_envs": 2, "vectorization_mode": "vector_entry_point", "max_episode_steps": 20,
           **KW}
-    fork = gym.make_vec("RegQRacing-v0", num_workers=2, **kw)
-    spawn = gym.make_vec("RegQRacing-v0", num_workers=2, context="spawn", **kw)
+    fork = gym.make_vec("RegQRacing-v1", num_workers=2, **kw)
+    spawn = gym.make_vec("RegQRacing-v1", num_workers=2, context="spawn", **kw)
     (obs_f, info_f), (obs_s, info_s) = fork.reset(seed=4), spawn.reset(seed=4)
     _assert_same_step((obs_f, 0, 0, 0, info_f), (obs_s, 0, 0, 0, info_s))
     for k in range(25):
@@ -270,7 +271,7 @@ def test_an_env_never_closed_frees_its_shared_memory_on_gc_and_at_exit():
     code = (
         "import os, numpy as np, gymnasium as gym, regq_envs\n"
         "def make():\n"
-        "    e = gym.make_vec('RegQRacing-v0', num_envs=4, vectorization_mode="
+        "    e = gym.make_vec('RegQRacing-v1', num_envs=4, vectorization_mode="
         "'vector_entry_point', num_workers=2, obs_size=48)\n"
         "    e.reset(seed=0)\n"
         "    e.step(np.zeros((4, 1), np.float32))\n"
@@ -301,9 +302,9 @@ def test_an_env_never_closed_frees_its_shared_memory_on_gc_and_at_exit():
 @pytest.mark.parametrize("workers", [1, 2])
 def test_state_observations_come_back_as_the_single_envs_float_vectors(workers):
     n = 2
-    ours = gym.make_vec("RegQRacing-v0", num_envs=n, vectorization_mode="vector_entry_point",
+    ours = gym.make_vec("RegQRacing-v1", num_envs=n, vectorization_mode="vector_entry_point",
                         max_episode_steps=30, num_workers=workers, obs_type="state")
-    ref = SyncVectorEnv([lambda: gym.make("RegQRacing-v0", max_episode_steps=30,
+    ref = SyncVectorEnv([lambda: gym.make("RegQRacing-v1", max_episode_steps=30,
                                           obs_type="state") for _ in range(n)])
     a_obs, _ = ours.reset(seed=3)
     b_obs, _ = ref.reset(seed=3)

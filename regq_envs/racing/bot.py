@@ -9,7 +9,7 @@ Usage as a policy on its own (``info["reference_action"]`` is the same thing)::
 
     >>> import gymnasium as gym
     >>> import regq_envs
-    >>> env = gym.make("RegQRacing-v0")
+    >>> env = gym.make("RegQRacing-v1")
     >>> obs, info = env.reset(seed=0)
     >>> bot = env.unwrapped.bot
     >>> action = bot.act(env.unwrapped.car_state())
@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from regq_envs.numeric import is_real
 from regq_envs.racing.car import GRAVITY_MPS2, CarSpec
 from regq_envs.racing.track import Track
 
@@ -140,7 +141,7 @@ def speed_profile(
 
 
 class SimplixBot:
-    """The reference actor of ``RegQRacing-v0``.
+    """The reference actor of ``RegQRacing-v1`` (and ``-v0``: the same bot).
 
     Args:
         track: the track it drives.
@@ -165,9 +166,12 @@ class SimplixBot:
         params: BotParams | None = None,
         steer_limit: float | None = None,
     ) -> None:
-        if steer_limit is not None and not 0 < steer_limit <= 1:
-            raise ValueError(f"steer_limit must be in (0, 1] (a fraction of full lock), "
+        if steer_limit is not None and not (is_real(steer_limit)
+                                            and 0 < steer_limit <= 1):  # type: ignore[operator]
+            raise ValueError(f"steer_limit must be a number in (0, 1] (a fraction of full lock), "
                              f"got {steer_limit!r}")
+        steer_limit = None if steer_limit is None else float(steer_limit)
+        steer_range = float(steer_range)
         self.track = track
         self.car = car
         self.steer_range = steer_range

@@ -1,4 +1,4 @@
-"""``RegQRacing-v0`` / ``-v1``: pixel top-down racing on pymunk with a reference driver's action in
+"""``RegQRacing-v1`` / ``-v0``: pixel top-down racing on pymunk with a reference driver's action in
 ``info``."""
 
 from __future__ import annotations
@@ -13,6 +13,7 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
+from regq_envs.numeric import is_integer, is_real
 from regq_envs.racing.bot import BotParams, CarState, SimplixBot
 from regq_envs.racing.car import Car, CarSpec, walled_space
 from regq_envs.racing.options import check_options, make_track
@@ -65,19 +66,27 @@ class RegQRacing(gym.Env[NDArray[Any], NDArray[np.float32]]):
     50 and 100 m ahead], each clipped to ``high`` = [4, 5, pi, 20, 100, 50, 50, 50, 50].
 
     ## Rewards
-    ``reward="speed"`` (default): the car's speed in m/s (>= 0, so Q >= 0 as the paper assumes),
-    in ``info["reward_speed"]``. With ``wrong_way_pays=False`` (v1's default) a step on which the
-    car drives the wrong way (``info["wrong_way"]``, below) earns 0. ``reward="progress"``: the
-    car's velocity along the track's direction at its nearest centre-line sample, clipped at 0
-    (m/s, in ``info["reward_progress"]``), which pays neither for the wrong way nor for
-    sideways sliding. The ``reward_*`` entries of ``info`` sum to the reward. The step on which
-    a recovery happens earns 0 (the car is put back at rest).
+    ``reward="speed"`` (default): the car's speed in m/s, in whatever direction it moves (>= 0,
+    so Q >= 0 as the paper assumes), in ``info["reward_speed"]``. With ``wrong_way_pays=False``
+    (v1's default) a step flagged wrong-way (``info["wrong_way"]``: velocity along the track
+    below -1 m/s, see Episode End) earns 0, and every other step still earns the car's speed:
+    a slide, and a car circling on the spot, earn their speed on each step on which the
+    velocity along the track is not below -1 m/s (v1 also recovers a circling car whenever its
+    wrong-way steps last 2 s without a break). ``reward="progress"``: the car's velocity along
+    the track's direction at its nearest centre-line sample, clipped at 0 (m/s, in
+    ``info["reward_progress"]``). It pays nothing on a step that moves backwards along the
+    track (wrong-way steps included) and nothing for the sideways part of a slide; a car
+    circling on the spot still earns on the steps of each circle on which it moves forwards
+    along the track, though over whole circles it covers no distance. The ``reward_*`` entries
+    of ``info`` sum to the reward. The step on which a recovery happens earns 0 (the car is
+    put back at rest).
 
     ## Starting State
     At rest on the start line (centre-line sample 0) facing along the track, with a lateral
     offset uniform in +-0.5 m and a heading error uniform in +-0.02 rad drawn from
     ``self.np_random``. ``reset(options={"start_progress": f})`` starts at the centre-line
-    sample at fraction ``f`` in [0, 1) of the lap instead (same jitter); laps and ``progress``
+    sample at fraction ``f`` in [0, 1) of the lap instead (same jitter; ``f`` a Python or NumPy
+    number, as is ``seed``); laps and ``progress``
     then count from that point. :func:`regq_envs.racing.evaluation_set` builds a fixed set of
     such starts spread along the lap. Each reset puts a new car body in the world, so
     ``reset(seed=s)`` starts the same episode whatever the env drove before.
@@ -127,9 +136,10 @@ class RegQRacing(gym.Env[NDArray[Any], NDArray[np.float32]]):
     | wrong_way_window_s | float, None | None (v1: 2.0) | wrong-way time that is recovered, s |
 
     ## Version History
-    * v1: only progress may pay: wrong-way steps earn 0 (``wrong_way_pays=False``) and 2 s of
-      wrong-way driving is recovered (``wrong_way_window_s=2.0``); the bot's returns are the
-      same as under v0 (it never drives the wrong way). The benchmark's id.
+    * v1: wrong-way steps earn 0 (``wrong_way_pays=False``) and 2 s of wrong-way driving is
+      recovered (``wrong_way_window_s=2.0``); every other step earns its speed as in v0,
+      circling on the spot included (see Rewards). The bot's returns are the same as under
+      v0 (it never drives the wrong way). The benchmark's id.
     * v0: first version. Later additions leave its default trajectories, labels and rewards
       unchanged byte for byte: the graded references (``reference``; they change the labels
       only, the task is the same for every one), the ``reward`` and wrong-way arguments, and
@@ -139,7 +149,7 @@ class RegQRacing(gym.Env[NDArray[Any], NDArray[np.float32]]):
 
     >>> import gymnasium as gym
     >>> import regq_envs
-    >>> env = gym.make("RegQRacing-v0")
+    >>> env = gym.make("RegQRacing-v1")
     >>> obs, info = env.reset(seed=1)
     >>> obs.shape, obs.dtype, env.action_space.shape
     ((96, 96, 3), dtype('uint8'), (1,))
@@ -183,17 +193,18 @@ class RegQRacing(gym.Env[NDArray[Any], NDArray[np.float32]]):
         self.steer_range = float(steer_range)
         self.obs_type = obs_type
         self.render_mode = render_mode
-        self.physics_substeps = physics_substeps
-        self._dt_sub = CONTROL_DT_S / physics_substeps
-        self.stuck_steps = max(1, round(stuck_window_s / CONTROL_DT_S))  #: stuck-test window, steps
+        self.physics_substeps = int(physics_substeps)
+        self._dt_sub = CONTROL_DT_S / self.physics_substeps
+        #: the stuck test's window, control steps
+        self.stuck_steps = max(1, round(float(stuck_window_s) / CONTROL_DT_S))
         self._stuck_speed = float(stuck_speed_mps)
         self.reference_name = reference
         self.reward_mode = reward
-        self.wrong_way_pays = wrong_way_pays
+        self.wrong_way_pays = bool(wrong_way_pays)
         self._reward_key = f"reward_{reward}"
         #: consecutive wrong-way steps that are recovered (None: never)
         self._wrong_way_len = (None if wrong_way_window_s is None
-                               else max(1, round(wrong_way_window_s / CONTROL_DT_S)))
+                               else max(1, round(float(wrong_way_window_s) / CONTROL_DT_S)))
 
         d = 1 if control == "steer" else 2
         self.action_space = spaces.Box(-1.0, 1.0, (d,), np.float32)
@@ -255,7 +266,7 @@ class RegQRacing(gym.Env[NDArray[Any], NDArray[np.float32]]):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[NDArray[Any], dict[str, Any]]:
-        super().reset(seed=seed)
+        super().reset(seed=int(seed) if is_integer(seed) else seed)  # NumPy ints too
         start = self._start_index(options)
         self._reset_episode_state()
         lateral = float(self.np_random.uniform(-0.5, 0.5))
@@ -367,11 +378,11 @@ class RegQRacing(gym.Env[NDArray[Any], NDArray[np.float32]]):
             raise ValueError(f"unknown reset option(s) {sorted(unknown)}; RegQRacing takes "
                              "'start_progress'")
         frac = options["start_progress"]
-        if (isinstance(frac, bool) or not isinstance(frac, int | float)
-                or not (math.isfinite(frac) and 0 <= frac < 1)):
-            raise ValueError(f"start_progress must be a number in [0, 1), got {frac!r}")
+        if not (is_real(frac) and math.isfinite(frac) and 0 <= frac < 1):
+            raise ValueError(f"start_progress must be a number in [0, 1) (Python's or NumPy's),"
+                             f" got {frac!r}")
         s = np.asarray(self.track.s)
-        return int(np.searchsorted(s, frac * self.track.length_m, side="right") - 1)
+        return int(np.searchsorted(s, float(frac) * self.track.length_m, side="right") - 1)
 
     def _check_action(self, action: Any) -> list[float]:
         try:

@@ -14,6 +14,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+from regq_envs.numeric import is_integer
+
 __all__ = ["EVALUATION_EPISODES", "EVALUATION_SEED", "EvalEpisode", "evaluation_set"]
 
 #: Episodes in the default evaluation set.
@@ -33,8 +35,9 @@ class EvalEpisode:
 def evaluation_set(episodes: int = EVALUATION_EPISODES,
                    seed: int = EVALUATION_SEED) -> list[EvalEpisode]:
     """``episodes`` episodes whose starts are spread evenly along the lap (see the module)."""
-    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+    if not is_integer(episodes) or episodes < 1:
         raise ValueError(f"episodes must be an int >= 1, got {episodes!r}")
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+    if not is_integer(seed) or seed < 0:
         raise ValueError(f"seed must be an int >= 0, got {seed!r}")
+    episodes, seed = int(episodes), int(seed)  # NumPy ints too; the set holds Python ones
     return [EvalEpisode(seed + k, {"start_progress": k / episodes}) for k in range(episodes)]

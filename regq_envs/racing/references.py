@@ -28,7 +28,7 @@ Used as a policy on its own (``info["reference_action"]`` is the same thing):
 >>> import gymnasium as gym
 >>> import numpy as np
 >>> import regq_envs
->>> env = gym.make("RegQRacing-v0", reference="novice", control="steer_pedals")
+>>> env = gym.make("RegQRacing-v1", reference="novice", control="steer_pedals")
 >>> obs, info = env.reset(seed=0)
 >>> driver = make_reference("novice", env.unwrapped.track, env.unwrapped.car_spec,
 ...                         control="steer_pedals")

@@ -1,11 +1,17 @@
 """A native vector env of the racing task: N cars stepped in one process, or split over workers.
 
-    envs = gym.make_vec("RegQRacing-v0", num_envs=8, vectorization_mode="vector_entry_point")
-    envs = gym.make_vec("RegQRacing-v0", num_envs=32, vectorization_mode="vector_entry_point",
+    with gym.make_vec("RegQRacing-v1", num_envs=8, vectorization_mode="vector_entry_point") as envs:
+        ...
+    envs = gym.make_vec("RegQRacing-v1", num_envs=32, vectorization_mode="vector_entry_point",
                         num_workers=2)              # both cores: 16 cars in each process
 
-Same kwargs as ``gym.make("RegQRacing-v0", ...)`` (plus ``max_episode_steps``, default the
-registered 3000, ``num_workers`` and ``worker_spin_s``). It follows Gymnasium 1.x's
+Same kwargs as ``gym.make("RegQRacing-v1", ...)`` (plus ``max_episode_steps``, default the
+registered 3000, ``num_workers`` and ``worker_spin_s``). ``gym.make_vec`` hands the class the
+id's registered kwargs, so its cars follow that id's rules. Made directly,
+``RegQRacingVectorEnv(n, ...)`` has :class:`~regq_envs.racing.env.RegQRacing`'s own defaults,
+which are v0's rules (wrong-way steps pay, no wrong-way recovery); for v1's, use
+``gym.make_vec("RegQRacing-v1", ...)`` or pass ``**regq_envs.registration.RACING_V1_KWARGS``.
+It follows Gymnasium 1.x's
 conventions: batched observations ``(N, H, W, 3)`` uint8, rewards / terminations /
 truncations ``(N,)``, infos as a dict of arrays with ``_key`` masks, and next-step autoreset
 (the step after an episode ends resets that car and returns its reset observation with reward
@@ -49,6 +55,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
+from regq_envs.numeric import is_integer, is_real
 from regq_envs.racing.env import RegQRacing
 from regq_envs.racing.infos import (
     Column,
@@ -235,6 +242,10 @@ def _worker(conn: Connection, shm_name: str,
 class RegQRacingVectorEnv(VectorEnv):
     """``num_envs`` racing cars as one :class:`gymnasium.vector.VectorEnv` (see module doc).
 
+    Made directly, its cars have ``RegQRacing``'s own defaults: v0's rules, not the
+    benchmark's v1; ``gym.make_vec("RegQRacing-v1", ...)`` passes v1's. A ``with`` block
+    closes it, as ``close()`` does.
+
     Args:
         num_envs: N cars.
         num_workers: processes that step the cars, this one included (1: all cars here; W:
@@ -248,7 +259,8 @@ class RegQRacingVectorEnv(VectorEnv):
             their core to others while they wait).
         context: the workers' ``multiprocessing`` start method (``None``: the platform's
             default; as ``AsyncVectorEnv``'s ``context``).
-        **kwargs: ``RegQRacing``'s arguments, the same for every car.
+        **kwargs: ``RegQRacing``'s arguments, the same for every car (its defaults, v0's
+            rules, where not given).
     """
 
     metadata: ClassVar[dict[str, Any]] = {"autoreset_mode": AutoresetMode.NEXT_STEP,
@@ -258,12 +270,18 @@ class RegQRacingVectorEnv(VectorEnv):
                  autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
                  worker_spin_s: float = 0.002, context: str | None = None,
                  **kwargs: Any) -> None:
-        if not isinstance(num_envs, int) or num_envs < 1:
+        if not is_integer(num_envs) or num_envs < 1:
             raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
-        if not isinstance(num_workers, int) or not 1 <= num_workers <= num_envs:
+        if not is_integer(num_workers) or not 1 <= num_workers <= num_envs:
             raise ValueError(f"num_workers must be an int in [1, num_envs], got {num_workers!r}")
-        if not isinstance(worker_spin_s, int | float) or not 0 <= worker_spin_s <= 1:
+        if not is_real(worker_spin_s) or not 0 <= worker_spin_s <= 1:
             raise ValueError(f"worker_spin_s must be in [0, 1] seconds, got {worker_spin_s!r}")
+        if max_episode_steps is not None and (not is_integer(max_episode_steps)
+                                              or max_episode_steps < 1):
+            raise ValueError(f"max_episode_steps must be None or an int >= 1, "
+                             f"got {max_episode_steps!r}")
+        num_envs, num_workers = int(num_envs), int(num_workers)
+        max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
         if kwargs.get("render_mode") is not None:
             raise ValueError("the vector env does not render; use single envs for videos")
         mode = AutoresetMode(autoreset_mode)
@@ -323,10 +341,12 @@ class RegQRacingVectorEnv(VectorEnv):
         ``reset_mask`` option) are not supported."""
         if options and "reset_mask" in options:
             raise NotImplementedError("reset_mask is not supported by RegQRacingVectorEnv")
-        if seed is None or isinstance(seed, int):
-            seeds = [None if seed is None else seed + i for i in range(self.num_envs)]
+        if seed is None or is_integer(seed):
+            seeds = [None if seed is None else int(seed) + i  # type: ignore[arg-type]
+                     for i in range(self.num_envs)]
         else:
-            seeds = list(seed)
+            seeds = [None if s is None else int(s) if is_integer(s) else s
+                     for s in seed]  # type: ignore[union-attr]
         if len(seeds) != self.num_envs:
             raise ValueError(f"need {self.num_envs} seeds, got {len(seeds)}")
         self._send([("reset", seeds[lo:hi], options) for lo, hi in self._slices[1:]])
@@ -398,6 +418,13 @@ class RegQRacingVectorEnv(VectorEnv):
         if error is not None:
             raise error
         return parts
+
+    def __enter__(self) -> RegQRacingVectorEnv:
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        """Close the env (its workers and shared memory) when a ``with`` block ends."""
+        self.close()
 
     def close_extras(self, **kwargs: Any) -> None:
         """Stop the workers and free the shared memory."""
