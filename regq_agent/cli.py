@@ -20,6 +20,7 @@ import types
 import typing
 from collections.abc import Callable, Collection, Sequence
 from dataclasses import field
+from pathlib import Path
 from typing import Any, NoReturn, TypeVar
 
 __all__ = [
@@ -27,6 +28,7 @@ __all__ = [
     "UsageError",
     "add_dataclass_arguments",
     "dataclass_from_args",
+    "invoked_as",
     "option",
     "run_command",
 ]
@@ -37,6 +39,17 @@ T = TypeVar("T")
 def option(default: Any, help: str) -> Any:
     """A dataclass field with a default and its one-line ``--help`` text."""
     return field(default=default, metadata={"help": help})
+
+
+def invoked_as(argv0: str | None = None) -> str:
+    """How the user called regq: ``"regq"`` through the console script (``argv0``, default
+    ``sys.argv[0]``, is a file named ``regq``), else ``"python -m regq_agent.run"``.
+
+    >>> invoked_as("/usr/local/bin/regq"), invoked_as("/src/regq_agent/run.py")
+    ('regq', 'python -m regq_agent.run')
+    """
+    name = Path(sys.argv[0] if argv0 is None else argv0).name
+    return "regq" if name == "regq" else "python -m regq_agent.run"
 
 
 class UsageError(ValueError):

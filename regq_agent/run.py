@@ -1,6 +1,6 @@
 """The regq command line.
 
-    python -m regq_agent.run                          # the racing pipeline, cpu preset, defaults
+    python -m regq_agent.run                          # the main job: cpu_v1 preset, RegQRacing-v1
     python -m regq_agent.run racing --preset smoke --alpha 0.25 --seed 1 --out runs/x
     python -m regq_agent.run racing --out runs/x --resume
     python -m regq_agent.run evaluate --run runs/x --track technical --video videos/x.mp4
@@ -14,22 +14,24 @@
     python -m regq_agent.run peers --methods regq dagger td3bc qfilter ibrl --seeds 0 1 2
 
 ``racing`` runs Algorithm 1 end to end (bot baseline, dataset, feature fine-tuning, actor
-pretraining, regularised epochs) into a run folder holding ``config.json``, ``metrics.csv``,
-``summary.json``, ``fig3.png``, ``checkpoint.pt`` and ``report.html`` (the run's page, for a
-browser). Every field of the racing config is a flag (``racing --help`` lists them with their
-meaning); ``--preset`` picks the starting values.
+pretraining, regularised epochs and, with ``--eval-episodes``, the fixed evaluation set) into a
+run folder holding ``config.json``, ``metrics.csv``, ``summary.json``, ``fig3.png``,
+``checkpoint.pt``, ``evaluation.json`` and ``report.html`` (the run's page, for a browser).
+Every field of the racing config is a flag (``racing --help`` lists them with their meaning);
+``--preset`` picks the starting values.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import json
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from regq_agent.cli import Parser, UsageError, run_command
+from regq_agent.cli import Parser, UsageError, invoked_as, run_command
 from regq_agent.racing.config_cli import build_parser, config_from_args
 from regq_agent.stats import BOOTSTRAP_REPS
 from regq_envs.racing.evaluation import EVALUATION_EPISODES, EVALUATION_SEED
@@ -118,12 +120,13 @@ def _main(argv: Sequence[str] | None = None) -> int:
     if argv[0] in DELEGATES:  # commands with parsers of their own
         return importlib.import_module(DELEGATES[argv[0]]).main(argv[1:])
 
-    parser = Parser(prog="python -m regq_agent.run",
+    parser = Parser(prog=invoked_as(),
                                      description=__doc__.splitlines()[0],
                                      formatter_class=argparse.RawDescriptionHelpFormatter,
                                      epilog=__doc__.split("\n\n", 1)[1])
     sub = parser.add_subparsers(dest="command", required=True)
-    racing_parser(sub.add_parser("racing", help="Algorithm 1 on RegQRacing-v0",
+    racing_parser(sub.add_parser("racing", help="Algorithm 1 on RegQRacing (the default "
+                                 "command)",
                                  formatter_class=argparse.RawDescriptionHelpFormatter))
     _add_evaluate_parser(sub)
     rep = sub.add_parser("report", help="write RUN/report.html for a racing or MuJoCo run folder")
@@ -147,6 +150,7 @@ def _main(argv: Sequence[str] | None = None) -> int:
     if args.command == "report":
         return _report(args.run, not args.no_video, args.video_steps)
 
+    from regq_agent.racing.evaluate import EVALUATION_FILE, format_stats
     from regq_agent.racing.greedy import train
 
     cfg = config_from_args(args)
@@ -157,10 +161,18 @@ def _main(argv: Sequence[str] | None = None) -> int:
         raise UsageError(f"--init-from {args.init_from}: no such run folder")
     summary = train(cfg, out, resume=args.resume, init_from=args.init_from)
     if "pct_max_R" in summary:
-        print(f"{out}: best episode {summary['max_R']:.0f} = {summary['pct_max_R']:.1f}% of the "
-              f"bot; best epoch mean {summary['pct_max_mean_R']:.1f}%; pretrained actor "
+        print(f"{out}: test rounds (start line): best episode {summary['max_R']:.0f} = "
+              f"{summary['pct_max_R']:.1f}% of the bot; best epoch mean "
+              f"{summary['pct_max_mean_R']:.1f}%; pretrained actor "
               f"{summary['pct_pretrained_mean_R']:.1f}%, final {summary['pct_final_mean_R']:.1f}%")
-    print(f"results in {out}/ (report.html, summary.json, metrics.csv, fig3.png, checkpoint.pt)")
+    evaluation = out / EVALUATION_FILE
+    if cfg.eval_episodes and evaluation.exists():
+        stats = json.loads(evaluation.read_text())["stats"]
+        print(format_stats(stats, f"evaluation set ({cfg.eval_episodes} episodes, starts spread "
+                                  "along the lap; one run: the 95% CIs are over this run's "
+                                  "episodes, not over seeds)"))
+    print(f"results in {out}/ (report.html, summary.json, metrics.csv, fig3.png, checkpoint.pt"
+          f"{', evaluation.json' if evaluation.exists() else ''})")
     return 0
 
 

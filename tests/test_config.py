@@ -37,7 +37,7 @@ def test_paper_preset_is_table_one():
 
 
 def test_presets_named_and_recorded():
-    assert set(PRESETS) == {"paper", "cpu", "cpu_paper", "smoke"}
+    assert set(PRESETS) == {"paper", "cpu", "cpu_paper", "cpu_v1", "smoke"}
     for name, cfg in PRESETS.items():
         assert cfg.preset == name
     # cpu_paper keeps the paper's networks and constants, only counts are scaled
@@ -49,6 +49,9 @@ def test_presets_named_and_recorded():
     diff = {k for k, v in PRESETS["cpu"].to_dict().items() if v != cpu.to_dict()[k]}
     assert diff == {"preset", "alpha", "rho_form", "boundary_weight", "actor_dataset_share",
                     "actor_lr"}
+    # cpu_v1 (the main job) is cpu on the benchmark's env, shorter, with the evaluation set
+    diff = {k for k, v in PRESETS["cpu_v1"].to_dict().items() if v != PRESETS["cpu"].to_dict()[k]}
+    assert diff == {"preset", "env_id", "epochs", "eval_episodes"}
 
 
 def test_every_field_has_help():
@@ -111,8 +114,8 @@ def test_frozen():
         PRESETS["cpu"].alpha = 1.0
 
 
-def test_cli_defaults_to_cpu_preset():
-    assert parse_config([]) == PRESETS["cpu"]
+def test_cli_defaults_to_the_main_jobs_preset():
+    assert parse_config([]) == PRESETS["cpu_v1"]
     assert parse_config(["--preset", "smoke"]) == PRESETS["smoke"]
 
 

@@ -155,8 +155,13 @@ def test_the_api_reference_has_a_page_for_every_package():
 def test_the_readme_is_a_landing_page_with_the_set_up_commands_and_the_citation():
     text = (ROOT / "README.md").read_text()
     assert len(text.splitlines()) <= 150
-    assert ("python3 -m venv .venv && . .venv/bin/activate && pip install torch==2.13.0 -e "
-            '".[test]" && python -m regq_agent.run\npython -m pytest\n') in text
+    setup = text.split("## Set up", 1)[1].split("```bash\n", 1)[1].split("```", 1)[0]
+    commands = [line.split("#", 1)[0].rstrip() for line in setup.splitlines()]
+    assert commands == ["python3 -m venv .venv && . .venv/bin/activate && pip install "
+                        'torch==2.13.0 -e ".[test]" && python -m regq_agent.run',
+                        "python -m pytest"]
+    # command 1 says beside it how long it takes, on which machine
+    assert re.search(r"# about \d+ min on the 2-core AMD EPYC", setup.splitlines()[0])
     assert "python -m pytest\n" in (ROOT / ".ci" / "run").read_text()
     assert ('Kangin, D. and Pugeault, N., "Continuous Control with a Combination of Supervised and'
             '\nReinforcement Learning", IJCNN 2018 (University of Exeter)') in text

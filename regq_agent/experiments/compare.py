@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from regq_agent.cli import Parser, UsageError
+from regq_agent.cli import Parser, UsageError, invoked_as
 from regq_agent.experiments import sweep as sw
 from regq_agent.experiments.trials import run_trials
 from regq_agent.peers import METHODS, VARIANTS
@@ -228,7 +228,7 @@ def plot_peers(path: Path, rows: Sequence[dict[str, Any]], track: str) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = Parser(prog="python -m regq_agent.run peers", description=__doc__.splitlines()[0])
+    parser = Parser(prog=f"{invoked_as()} peers", description=__doc__.splitlines()[0])
     parser.add_argument("--methods", nargs="+", default=list(METHODS), choices=CHOICES)
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])
     parser.add_argument("--preset", choices=sorted(PRESETS), default="cpu")

@@ -280,7 +280,8 @@ def matrix(base: RacingConfig, references: Sequence[str], control: str,
     all_tracks = (base.track, *[t for t in tracks if t != base.track])
     jobs: list[tuple[Any, ...]] = []
     for reference in references:
-        cfg = base.replace(reference=reference, control=control, env_id=ENV_ID)
+        # eval_episodes=0: the matrix drives its own evaluation set, on every track
+        cfg = base.replace(reference=reference, control=control, env_id=ENV_ID, eval_episodes=0)
         cell = cell_dir(out, reference, control)
         cell.mkdir(parents=True, exist_ok=True)
         write_json(cell / "peers.json", {"methods": list(methods), "seeds": list(seeds),
@@ -387,7 +388,8 @@ def main(argv: list[str] | None = None) -> int:
                              "(a method's trial done at --epochs, default "
                              f"{PLANNED_EPOCHS}), with their measured cost in minutes")
     add_config_arguments(parser, RacingConfig,
-                         skip=("preset", "seed", "method", "reference", "control", "env_id"))
+                         skip=("preset", "seed", "method", "reference", "control", "env_id",
+                               "eval_episodes"))
     args = parser.parse_args(argv)
     if args.eval_episodes < 1:
         raise UsageError(f"--eval-episodes must be >= 1, got {args.eval_episodes}")

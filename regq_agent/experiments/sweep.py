@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from regq_agent.cli import Parser, UsageError
+from regq_agent.cli import Parser, UsageError, invoked_as
 from regq_agent.experiments.trials import run_trials
 from regq_agent.racing.config import RacingConfig
 from regq_agent.racing.config_cli import add_config_arguments, config_from_args
@@ -435,7 +435,7 @@ def sample_efficiency(out: Path, sac_runs: Sequence[Path], table: Path,
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = Parser(prog="python -m regq_agent.run sweep",
+    parser = Parser(prog=f"{invoked_as()} sweep",
                                      description=__doc__.splitlines()[0])
     parser.add_argument("--alphas", type=float, nargs="+", default=list(DEFAULT_ALPHAS))
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])

@@ -73,8 +73,8 @@ class RacingConfig:
         0.25, "fraction of full lock the bot (reference and baseline) may use (paper: 0.25)"
     )
     env_id: str = _f(
-        "RegQRacing-v0", "racing env version: RegQRacing-v0 or RegQRacing-v1 (the benchmark's "
-        "defaults); the paper's task is v0"
+        "RegQRacing-v1", "racing env version: RegQRacing-v1 (the benchmark's: wrong-way steps "
+        "earn nothing) or RegQRacing-v0 (the paper's task, where they earn their speed)"
     )
     control: str = _f(
         "steer", "what the agent's action drives: steer (1-d, the bot works the pedals; the "
@@ -121,6 +121,12 @@ class RacingConfig:
     stop_after_pretrain: bool = _f(False, "stop after actor pretraining (no RL epochs)")
     tensorboard: bool = _f(
         False, "also log the per-epoch diagnostics to TensorBoard in <run>/tb (tensorboard extra)"
+    )
+    eval_episodes: int = _f(
+        0, "after the last test round, drive the pretrained and the final actor beside the "
+        "reference and the bot on this many episodes of the fixed evaluation set (starts spread "
+        "along the lap; evaluation.json, CIs over this run's episodes); 0: none (not in the "
+        "paper)"
     )
     report_videos: bool = _f(
         True, "the run's closing report.html gets videos of the last round's best and worst "
@@ -294,7 +300,8 @@ class RacingConfig:
             v = getattr(self, name)
             if not isinstance(v, int | float) or not 0 <= v <= 1:
                 problems.append(f"{name} must be in [0, 1], got {v!r}")
-        for name in ("critic_warmup_steps", "actor_lr_warmup_steps", "explore_episodes"):
+        for name in ("seed", "critic_warmup_steps", "actor_lr_warmup_steps", "explore_episodes",
+                     "eval_episodes"):
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool) or v < 0:
                 problems.append(f"{name} must be an int >= 0, got {v!r}")
@@ -447,7 +454,8 @@ def check_compatible(cfg: RacingConfig, other: RacingConfig, source: object,
                      same_run: bool) -> None:
     """Refuse to resume (or initialise) from a checkpoint made with another configuration."""
     mine, theirs = to_dict(cfg), to_dict(other)
-    free = {"epochs", "stop_after_pretrain", "torch_threads", "tensorboard", "report_videos"}
+    free = {"epochs", "stop_after_pretrain", "torch_threads", "tensorboard", "report_videos",
+            "eval_episodes"}
     if not same_run:  # --init-from: fields read only by the epochs (stage 5) may differ
         free |= {"preset", "alpha", "rho_eps", "boundary_augmentation", "boundary_mode",
                  "n_gd_update_critic",

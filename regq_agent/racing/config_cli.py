@@ -4,7 +4,7 @@ Every :class:`~regq_agent.racing.config.RacingConfig` field is a ``--field-name`
 (:func:`regq_agent.cli.add_dataclass_arguments`) applied on top of a preset
 (:mod:`regq_agent.racing.presets`); a run saves its config as JSON (:func:`to_json`).
 
->>> from regq_agent.racing.presets import PRESETS
+>>> from regq_agent.racing.presets import DEFAULT_PRESET, PRESETS
 >>> cfg = parse_config(["--preset", "smoke", "--alpha", "0.5"])
 >>> cfg.preset, cfg.alpha, cfg.image_size == PRESETS["smoke"].image_size
 ('smoke', 0.5, True)
@@ -18,9 +18,9 @@ import argparse
 import json
 from collections.abc import Collection, Sequence
 
-from regq_agent.cli import Parser, add_dataclass_arguments, dataclass_from_args
+from regq_agent.cli import Parser, add_dataclass_arguments, dataclass_from_args, invoked_as
 from regq_agent.racing.config import RacingConfig, from_dict, to_dict
-from regq_agent.racing.presets import PRESETS
+from regq_agent.racing.presets import DEFAULT_PRESET, PRESETS
 
 __all__ = ["add_config_arguments", "build_parser", "config_from_args", "from_json",
            "parse_config", "to_json"]
@@ -43,14 +43,15 @@ def add_config_arguments(
     parser: argparse.ArgumentParser | argparse._ArgumentGroup,
     cls: type[RacingConfig] = RacingConfig,
     skip: Collection[str] = ("preset",),
+    shown: str = DEFAULT_PRESET,
 ) -> None:
     """Add one ``--field-name`` option per config field (except ``skip``) to ``parser``.
 
     Options default to "not given", so :func:`config_from_args` applies only what the user
-    typed on top of a preset; ``--help`` shows each field's help and the ``cpu`` preset's value
-    (see :func:`regq_agent.cli.add_dataclass_arguments`).
+    typed on top of a preset; ``--help`` shows each field's help and the value of preset
+    ``shown`` (the command's default preset; see :func:`regq_agent.cli.add_dataclass_arguments`).
     """
-    add_dataclass_arguments(parser, cls, shown=PRESETS["cpu"], skip=skip)
+    add_dataclass_arguments(parser, cls, shown=PRESETS[shown], skip=skip)
 
 
 def build_parser(
@@ -60,14 +61,16 @@ def build_parser(
     """``--preset`` plus :func:`add_config_arguments` on a new (or the given) parser."""
     if parser is None:
         parser = Parser(
-            prog="regq racing", description="Regularised actor-critic on RegQRacing-v0",
+            prog=f"{invoked_as()} racing", description="Regularised actor-critic on RegQRacing",
             formatter_class=argparse.ArgumentDefaultsHelpFormatter,
         )
     parser.add_argument(
         "--preset",
         choices=sorted(PRESETS),
-        default="cpu",
-        help="starting values: paper (Table I, GPU), cpu (default, <= ~45 min), smoke (< 3 min)",
+        default=DEFAULT_PRESET,
+        help=f"starting values: {DEFAULT_PRESET} (the default: the main job on "
+             "RegQRacing-v1), cpu and cpu_paper (the v0 results' presets), paper (Table I, "
+             "GPU), smoke (a first look, < 3 min); see regq_agent.racing.presets",
     )
     group = parser.add_argument_group("config fields (override the preset)")
     add_config_arguments(group, cls)
@@ -81,7 +84,7 @@ def config_from_args(args: argparse.Namespace, base: RacingConfig | None = None)
     :class:`regq_agent.cli.UsageError`.
     """
     if base is None:
-        base = PRESETS[getattr(args, "preset", "cpu")]
+        base = PRESETS[getattr(args, "preset", DEFAULT_PRESET)]
     return dataclass_from_args(args, base, skip=("preset",))
 
 

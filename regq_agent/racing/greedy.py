@@ -1,4 +1,4 @@
-"""Algorithm 1 of the paper on ``RegQRacing-v0``, top to bottom.
+"""Algorithm 1 of the paper on ``RegQRacing`` (the config's ``env_id``), top to bottom.
 
 Stages, each checkpointed (atomically) into the run folder so that ``--resume`` continues after
 the last finished one:
@@ -14,7 +14,9 @@ the last finished one:
                  the pretrained actor alone), N_GD_UPDATE_CRITIC Adam steps on (6) with the
                  boundary samples, N_GD_UPDATE_ACTOR Adam steps on (3)-(5). A last round of test
                  episodes measures the final actor. Within an epoch the run is also
-                 checkpointed after the test episodes and after the critic phase.
+                 checkpointed after the test episodes and after the critic phase;
+6. evaluation    (not in Algorithm 1; ``eval_episodes`` > 0) the pretrained and the final actor,
+                 the reference and the bot on the fixed evaluation set (``evaluation.json``).
 
 The N test episodes of an epoch run in lockstep, so the feature network sees a batch of N frames
 per step (batched inference is several times faster on a CPU than N single frames).
@@ -58,6 +60,7 @@ from regq_agent.racing.data import (
     save_dataset,
     steering_noise,
 )
+from regq_agent.racing.evaluate import EVALUATION_FILE, evaluate_run
 from regq_agent.racing.features import FeatureNet
 from regq_agent.racing.replay import FeatureReplayBuffer
 from regq_agent.racing.results import (
@@ -86,6 +89,7 @@ from regq_agent.racing.updates import (
 from regq_agent.report import write_report
 from regq_agent.runlock import hold_run
 from regq_envs.atomic import atomic_write, write_csv, write_json
+from regq_envs.racing.evaluation import EVALUATION_SEED
 
 __all__ = [  # re-exported from racing.data, racing.results and racing.updates
     "CHECKPOINT", "EpisodeResult", "LabelledDataset", "LockstepActor", "Run", "RunState",
@@ -352,6 +356,12 @@ def _train(cfg: RacingConfig, out: Path, resume: bool, init_from: Path | None) -
         tqdm.write(f"epoch {epoch}: mean test reward {mean:.0f} "
                    f"({100 * mean / summary['bot_mean_return']:.1f}% of the {cfg.reference})")
     summary = run.publish()
+    # ---- 6. (not in Algorithm 1) the fixed evaluation set: starts spread along the lap
+    if cfg.eval_episodes and not (out / EVALUATION_FILE).exists():
+        t0 = time.perf_counter()
+        evaluate_run(out, cfg.eval_episodes, EVALUATION_SEED, threads=cfg.torch_threads)
+        run.timed("evaluation", t0)
+        summary = run.publish()
     write_json(out / "done.json", {"epochs_tested": summary["epochs_tested"],
                                    "samples": summary["samples"]})
     write_report(out, videos=cfg.report_videos)

@@ -13,28 +13,38 @@ Presets:
   starts from scratch (no ImageNet weights can be fetched): 6000 bot frames instead of 3000,
   recorded while Ornstein-Uhlenbeck steering noise (std 1.8 deg, 1 s correlation) pushes the car
   off the racing line, so the dataset holds the off-line states a learning actor visits.
-* ``cpu``: the default: ``cpu_paper`` with an RL stage that holds the pretrained actor: L2
-  rho (Sec. III-D), alpha 100, no boundary samples, half of each actor batch from the supervised
+* ``cpu``: ``cpu_paper`` with an RL stage that holds the pretrained actor: L2 rho (Sec.
+  III-D), alpha 100, no boundary samples, half of each actor batch from the supervised
   dataset, actor lr 1e-5 (see ``_CPU`` for why each; ``--preset cpu_paper`` is the faithful
-  one). Sized for the 2-core machine; the stage wall-clocks of a run are in its
+  one), 10 epochs. Sized for the 2-core machine; the stage wall-clocks of a run are in its
   ``summary.json``.
-* ``smoke``: a first look / CI run, under 3 minutes: small images, short episodes, tiny widths.
+* ``cpu_v1``: the default of ``python -m regq_agent.run``: ``cpu``'s method on the
+  benchmark's env, ``RegQRacing-v1`` (wrong-way steps earn nothing), with 3 epochs instead of
+  10 and, after the last test round, the fixed evaluation set (10 episodes from starts
+  spread along the lap: the pretrained and the final actor beside the reference and the bot,
+  ``evaluation.json``). See ``_CPU_V1`` for why 3 epochs.
+* ``smoke``: a first look / CI run, under 3 minutes: small images, short episodes, tiny widths,
+  on ``RegQRacing-v1``, with a 2-episode evaluation set.
 
->>> cfg = PRESETS["cpu"]
->>> cfg.gamma, cfg.actor_hidden, cfg.alpha
-(0.9, (2002, 2002), 100.0)
+``paper``, ``cpu_paper`` and ``cpu`` run ``RegQRacing-v0``, the paper's task and the env of
+the results they made; ``--env-id RegQRacing-v1`` moves any of them to the benchmark's env.
+
+>>> cfg = PRESETS[DEFAULT_PRESET]
+>>> cfg.gamma, cfg.actor_hidden, cfg.alpha, cfg.env_id, cfg.epochs
+(0.9, (2002, 2002), 100.0, 'RegQRacing-v1', 3)
 """
 
 from __future__ import annotations
 
 from regq_agent.racing.config import RacingConfig
 
-__all__ = ["PRESETS"]
+__all__ = ["DEFAULT_PRESET", "PRESETS"]
 
 
 # Table I exactly; the rest as stated in the paper or marked "not in the paper" in the help.
 _PAPER = RacingConfig(
     preset="paper",
+    env_id="RegQRacing-v0",
     device="auto",
     dataset_size=3000,
     dataset_steer_noise=0.0,
@@ -65,7 +75,7 @@ _PAPER = RacingConfig(
 # an epoch (Adam moves each weight by ~lr per step), so rewards are scaled by 0.1 in the TD
 # target: Q ~ 34 is reachable, and the actor's objective (4) keeps its balance because both
 # Q(x, pi) and the weight Q(x, ref) scale alike.
-_CPU_PAPER = RacingConfig(preset="cpu_paper", reward_scale=0.1)
+_CPU_PAPER = RacingConfig(preset="cpu_paper", env_id="RegQRacing-v0", reward_scale=0.1)
 
 # The default: cpu_paper's scale with an RL stage that holds the pretrained actor. Five
 # labelled deviations from the paper's RL stage (each one flag away; results/README.md has the
@@ -81,9 +91,17 @@ _CPU_PAPER = RacingConfig(preset="cpu_paper", reward_scale=0.1)
 _CPU = _CPU_PAPER.replace(preset="cpu", alpha=100.0, rho_form="l2", boundary_weight=0.0,
                           actor_dataset_share=0.5, actor_lr=1e-5)
 
+# The main job: cpu's method on the benchmark's env. 3 epochs, because the test rounds of
+# cpu's 10-epoch run on the default track (results/racing_main_job_amd) are flat after epoch 1
+# (82.3, 90.8, 89.2, 92.4, 89.0, ... % of the bot), and 3 epochs leave room in the job's
+# wall-clock for the 10-episode evaluation set, which measures the actors on starts spread
+# along the lap instead of the test rounds' start line.
+_CPU_V1 = _CPU.replace(preset="cpu_v1", env_id="RegQRacing-v1", epochs=3, eval_episodes=10)
+
 # A first look in a few minutes: small frames, short episodes, tiny networks.
 _SMOKE = RacingConfig(
     preset="smoke",
+    eval_episodes=2,
     image_size=48,
     feature_input_size=48,
     n_bot_episodes=1,
@@ -103,6 +121,8 @@ _SMOKE = RacingConfig(
     critic_hidden=(64, 64),
 )
 
-#: Named presets; ``cpu`` is the default of ``python -m regq_agent.run``.
+#: Named presets.
 PRESETS: dict[str, RacingConfig] = {"paper": _PAPER, "cpu": _CPU, "cpu_paper": _CPU_PAPER,
-                                    "smoke": _SMOKE}
+                                    "cpu_v1": _CPU_V1, "smoke": _SMOKE}
+#: The preset of ``python -m regq_agent.run`` (the main job) and of ``racing --help``.
+DEFAULT_PRESET = "cpu_v1"

@@ -40,7 +40,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 import regq_envs  # noqa: F401
-from regq_agent.cli import Parser, UsageError
+from regq_agent.cli import Parser, UsageError, invoked_as
 from regq_agent.provenance import run_record
 from regq_agent.runlock import hold_run
 from regq_envs.atomic import atomic_write, write_csv, write_json
@@ -220,7 +220,7 @@ def evaluate_sac(run: Path, cfg: Any, episodes: int, seed: int, steps: int | Non
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m regq_agent.run sac``."""
-    parser = Parser(prog="python -m regq_agent.run sac", description=__doc__.splitlines()[0])
+    parser = Parser(prog=f"{invoked_as()} sac", description=__doc__.splitlines()[0])
     defaults = SacSettings()
     parser.add_argument("--samples", type=int, default=defaults.samples, help="env samples in all")
     parser.add_argument("--eval-every", type=int, default=defaults.eval_every,
