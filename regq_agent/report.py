@@ -175,6 +175,7 @@ def _diagnostics(report: RunReport, rows: Sequence[Mapping[str, str]],
              "actor's Q term, the regulariser) come from the updates, which the last epoch "
              "does not have. Q units are the critic's: discounted reward times "
              "<code>reward_scale</code>.</p>"]
+    (report.run / ASSETS / "diagnostics.png").unlink(missing_ok=True)  # a former page's panels
     for group, columns in diag.grouped_columns(list(rows[0])).items():
         about = diag.GROUPS.get(group, "columns of diagnostics.csv this page does not know")
         diag.plot_diagnostics(report.asset(f"diagnostics_{group}.png"), rows, columns, epochs)
