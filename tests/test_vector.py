@@ -316,3 +316,24 @@ def test_state_observations_come_back_as_the_single_envs_float_vectors(workers):
         _assert_same_step(ours.step(actions), ref.step(actions))
     ours.close()
     ref.close()
+
+
+def test_the_vector_env_page_s_example_runs_as_written_shows_progress_and_closes():
+    """docs/vector-env.md's python blocks, run as one script in a fresh interpreter: they finish
+    in seconds, print each 10th step and the PPO log, warn of nothing, leave no shared memory."""
+    pytest.importorskip("stable_baselines3")
+    import re
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    page = (Path(__file__).resolve().parent.parent / "docs" / "vector-env.md").read_text()
+    code = "\n".join(re.findall(r"^```python\n(.*?)^```", page, re.DOTALL | re.MULTILINE))
+    assert "with gym.make_vec(" in code and "with RacingVecEnv(" in code
+    out = subprocess.run([sys.executable, "-W", "always", "-c", code], capture_output=True,
+                         text=True, timeout=180)
+    assert out.returncode == 0, out.stderr
+    assert [line.split(":")[0] for line in out.stdout.splitlines()
+            if line.startswith("step ")] == ["step 10", "step 20", "step 30", "step 40"]
+    assert "total_timesteps" in out.stdout and "trained for 128 steps" in out.stdout
+    assert "out of date" not in out.stderr and "leaked" not in out.stderr, out.stderr

@@ -187,24 +187,29 @@ class RegQRacing(gym.Env[NDArray[Any], NDArray[np.float32]]):
             stuck_window_s=stuck_window_s, stuck_speed_mps=stuck_speed_mps,
             reference=reference, reward=reward, wrong_way_pays=wrong_way_pays,
             wrong_way_window_s=wrong_way_window_s)
+        # NumPy numbers (np.float32, np.int64) are let in; from here on they are Python's
+        steer_range, view_m = float(steer_range), float(view_m)
+        stuck_window_s, stuck_speed_mps = float(stuck_window_s), float(stuck_speed_mps)
+        physics_substeps, wrong_way_pays = int(physics_substeps), bool(wrong_way_pays)
+        if wrong_way_window_s is not None:
+            wrong_way_window_s = float(wrong_way_window_s)
         self.track = make_track(track)
         self.car_spec = CarSpec.load(car)
         self.control = control
         self.steer_range = float(steer_range)
         self.obs_type = obs_type
         self.render_mode = render_mode
-        self.physics_substeps = int(physics_substeps)
-        self._dt_sub = CONTROL_DT_S / self.physics_substeps
-        #: the stuck test's window, control steps
-        self.stuck_steps = max(1, round(float(stuck_window_s) / CONTROL_DT_S))
+        self.physics_substeps = physics_substeps
+        self._dt_sub = CONTROL_DT_S / physics_substeps
+        self.stuck_steps = max(1, round(stuck_window_s / CONTROL_DT_S))  #: stuck-test window, steps
         self._stuck_speed = float(stuck_speed_mps)
         self.reference_name = reference
         self.reward_mode = reward
-        self.wrong_way_pays = bool(wrong_way_pays)
+        self.wrong_way_pays = wrong_way_pays
         self._reward_key = f"reward_{reward}"
         #: consecutive wrong-way steps that are recovered (None: never)
         self._wrong_way_len = (None if wrong_way_window_s is None
-                               else max(1, round(float(wrong_way_window_s) / CONTROL_DT_S)))
+                               else max(1, round(wrong_way_window_s / CONTROL_DT_S)))
 
         d = 1 if control == "steer" else 2
         self.action_space = spaces.Box(-1.0, 1.0, (d,), np.float32)
