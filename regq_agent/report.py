@@ -188,11 +188,12 @@ def _q_plot(report: RunReport, config: Mapping[str, Any]) -> str:
     """The critic's Q(x, a) curves, drawn again from ``critic_q.csv`` where the folder has it
     (a folder's own ``critic_q.png`` may predate the plot's telling epochs apart)."""
     from regq_agent.racing import diagnostics as diag
+    from regq_agent.racing.config import ACTION_NAMES
 
     rows = _read_csv(report.run / "critic_q.csv")
     if rows:
-        names = ["steering", "pedal"] if config.get("control") == "steer_pedals" else [
-            "steering"]
+        names = [{"steer": "steering"}.get(n, n)
+                 for n in ACTION_NAMES.get(str(config.get("control", "steer")), ("steer",))]
         diag.plot_q_curves(report.asset("critic_q.png"), rows, names=names,
                            title="Q(x, a) of four fixed states after each epoch's updates, "
                                  f"alpha {config.get('alpha')}, seed {config.get('seed')}")

@@ -384,11 +384,12 @@ def plot_q_curves(path: Path, rows: Sequence[Mapping[str, Any]], title: str = ""
                 line = ax.axvline(ref["ref_action"], color="k", ls=(0, (1, 1)), lw=1,
                                   label="reference's action")
                 marks = marks or [line]
-            local = [f"epoch {e} = {f[(dim, s)]}" for e, f in same.items()
+            local = [f"epoch {e} = epoch {f[(dim, s)]}" for e, f in same.items()
                      if e not in everywhere and (dim, s) in f]
             if local:
-                ax.text(0.02, 0.02, "coincide: " + ", ".join(local), fontsize=6,
-                        transform=ax.transAxes, color="0.3")
+                ax.text(0.5, 0.03, "same curve: " + ", ".join(local), fontsize=6, ha="center",
+                        transform=ax.transAxes, color="0.2", zorder=40,
+                        bbox={"fc": "white", "ec": "0.7", "alpha": 0.9, "pad": 1.5})
             name = names[dim] if dim < len(names) else f"dimension {dim}"
             ax.set_xlabel(f"{name} action a" + (" (others: the actor's)" if len(dims) > 1
                                                 else ""))
