@@ -127,7 +127,8 @@ def _racing_report(run: Path, config: dict[str, Any], videos: bool,
     from regq_agent.racing.results import read_metrics
 
     summary = _read_json(run / "summary.json") or {}
-    title = (f"RegQRacing-v0 run {run.name}: preset {config.get('preset')}, alpha "
+    env_id = config.get("env_id", "RegQRacing-v0")  # folders from before v1 name no env
+    title = (f"{env_id} run {run.name}: preset {config.get('preset')}, alpha "
              f"{config.get('alpha')}, seed {config.get('seed')}, track {config.get('track')}")
     report = RunReport(run, title, [], _status(run, RACING_FILES, "done.json"))
     bot, tests = read_metrics(run) if (run / "metrics.csv").is_file() else ([], [])
