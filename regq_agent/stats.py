@@ -1,6 +1,18 @@
-"""The statistics of every racing table: interquartile means with stratified-bootstrap CIs.
+"""The statistics of every racing table: seeds are the unit of every interval.
 
-Scores are laid out as in ``rliable`` (Agarwal et al., "Deep Reinforcement Learning at the Edge
+One seed's evaluation episodes all come from one trained actor, so they are correlated and are
+not independent draws: every interval over seeds is taken over the seeds' own means
+(:func:`seed_estimate`). Per seed, the score (or the paired per-episode difference) is
+averaged over the evaluation set; over the seeds the point is the IQM with
+:data:`MIN_SEEDS_FOR_IQM` or more seeds and the mean below that, and the 95% CI comes from a
+bootstrap that resamples whole seeds (rliable's stratified bootstrap with runs = seeds and
+tasks = tracks or references, percentile method; never episodes as tasks). Below
+:data:`MIN_SEEDS_FOR_IQM` seeds the paired t-interval is given beside it, and every estimate
+states the seeds' SD and the smallest difference that a paired t-test on that many seeds
+detects with 80% power (:func:`detectable_difference`).
+
+The rest of this module is the per-array machinery (:func:`interval_estimate`) of one run:
+scores are laid out as in ``rliable`` (Agarwal et al., "Deep Reinforcement Learning at the Edge
 of the Statistical Precipice", NeurIPS 2021): a ``(num_runs, num_tasks)`` array, here
 ``(seeds, evaluation episodes)``. The interquartile mean (IQM) is the mean of the middle 50% of
 all ``num_runs * num_tasks`` scores; its 95% confidence interval comes from ``rliable``'s
@@ -8,7 +20,9 @@ stratified bootstrap, which resamples the runs within each task (each evaluation
 stratum), with a fixed seed so that a table regenerates exactly.
 
 One run has nothing to resample within a stratum: its CI is taken over its episodes instead,
-as the runs of a single task (:func:`over_episodes` gives that layout).
+as the runs of a single task (:func:`over_episodes` gives that layout). That interval is about
+that one trained actor on the evaluation set, not about the method: another seed's actor
+differs by more than its width.
 
 Scores are normalised per episode by the default bot's return on that same episode, the
 yardstick (:func:`pct_of`), and comparisons are paired per episode (:func:`paired_gain`):
@@ -31,17 +45,26 @@ from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
     "BOOTSTRAP_REPS",
+    "MIN_SEEDS_FOR_IQM",
     "Estimate",
+    "SeedEstimate",
+    "detectable_difference",
     "interval_estimate",
     "iqm",
     "over_episodes",
     "paired_gain",
     "pct_of",
     "scores_array",
+    "seed_bootstrap",
+    "seed_estimate",
+    "seed_interval",
+    "trimmed_iqm",
 ]
 
 #: Bootstrap replications of a table's CIs.
 BOOTSTRAP_REPS = 2000
+#: Seeds from which the point over seeds is the IQM (below: the mean of the seeds' means).
+MIN_SEEDS_FOR_IQM = 10
 
 
 def _rliable() -> tuple[Any, Any]:
@@ -188,3 +211,156 @@ def paired_gain(actor: ArrayLike, baseline: ArrayLike,
         raise ValueError(f"actor returns {a.shape} and baseline returns {b.shape} are not "
                          "paired: they must have the same (num_runs, num_tasks) shape")
     return 100.0 * (a - b) / _yardstick(yardstick, a.shape)
+
+
+# ---------------------------------------------------------------------------------------------
+# seeds as the unit: per-seed means, whole-seed bootstrap
+
+
+def trimmed_iqm(x: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The IQM over the last axis of ``x`` ``(..., n)``: the mean after cutting ``int(n / 4)``
+    values from each end (scipy's ``trim_mean(x, 0.25)``, which rliable's ``aggregate_iqm``
+    is), vectorised over the leading axes; returns ``(...)``."""
+    n = x.shape[-1]
+    cut = int(0.25 * n)
+    return np.sort(x, axis=-1)[..., cut:n - cut].mean(axis=-1)
+
+
+def _point(means: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The point over seeds of ``means`` ``(..., S, T)``: IQM of all ``S * T`` values with
+    :data:`MIN_SEEDS_FOR_IQM` or more seeds, else their mean; returns ``(...)``."""
+    flat = means.reshape(*means.shape[:-2], -1)
+    return trimmed_iqm(flat) if means.shape[-2] >= MIN_SEEDS_FOR_IQM else flat.mean(axis=-1)
+
+
+def seed_bootstrap(means: ArrayLike, reps: int = BOOTSTRAP_REPS, seed: int = 0
+                   ) -> NDArray[np.float64]:
+    """Bootstrap replicates of the point over seeds (:func:`seed_estimate`'s), resampling
+    whole seeds: within each task (column) the ``S`` seeds are drawn with replacement, as
+    rliable's ``StratifiedBootstrap`` does with runs = seeds, tasks = columns.
+
+    Args:
+        means: per-seed means ``(..., S, T)``; leading axes are independent experiments
+            (vectorised; each resampled with the same draws).
+        reps: replications.
+        seed: the draws' seed.
+
+    Returns:
+        ``(reps, ...)``: the point of each resample.
+    """
+    m = np.asarray(means, dtype=np.float64)
+    s, t = m.shape[-2:]
+    idx = np.random.default_rng(seed).integers(0, s, size=(reps, s, t))
+    # m[..., idx[r, i, j], j] for every replicate r, drawn seed i and task j
+    picked = np.take_along_axis(m[None, ...], idx.reshape((reps,) + (1,) * (m.ndim - 2)
+                                                           + (s, t)), axis=-2)
+    return _point(picked)
+
+
+def seed_interval(means: ArrayLike, reps: int = BOOTSTRAP_REPS, seed: int = 0,
+                  confidence: float = 0.95
+                  ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The percentile whole-seed bootstrap interval (:func:`seed_bootstrap`) of the point over
+    seeds of ``means`` ``(..., S, T)``; returns ``(lo, hi)``, each ``(...)``. Where every seed
+    has the same mean the interval is that value."""
+    boot = seed_bootstrap(means, reps, seed)
+    q = np.quantile(boot, [(1 - confidence) / 2, (1 + confidence) / 2], axis=0)
+    return q[0], q[1]
+
+
+def detectable_difference(sd: float, seeds: int, power: float = 0.8,
+                          confidence: float = 0.95) -> float:
+    """The smallest true mean difference that a two-sided paired t-test at level
+    ``1 - confidence`` on ``seeds`` per-seed differences of SD ``sd`` detects with ``power``:
+    ``(t_{1-a/2, n-1} + t_{power, n-1}) * sd / sqrt(n)`` (the usual approximation), in the
+    units of ``sd``.
+
+    Raises:
+        ValueError: fewer than 2 seeds (no SD, nothing is detectable).
+    """
+    from scipy.stats import t as student
+
+    if seeds < 2:
+        raise ValueError(f"a detectable difference needs >= 2 seeds, got {seeds}")
+    df = seeds - 1
+    return float((student.ppf((1 + confidence) / 2, df) + student.ppf(power, df))
+                 * sd / np.sqrt(seeds))
+
+
+@dataclass(frozen=True)
+class SeedEstimate:
+    """An aggregate over seeds, each seed one value (its mean over the evaluation set).
+
+    With one seed there is no interval: ``lo``, ``hi``, the t-interval, ``seed_sd`` and
+    ``detectable`` are ``None``.
+    """
+
+    point: float  #: IQM of the seeds' means (>= MIN_SEEDS_FOR_IQM seeds), else their mean
+    statistic: str  #: ``"iqm"`` or ``"mean"``: which the point is
+    lo: float | None  #: lower end of the 95% whole-seed percentile bootstrap CI
+    hi: float | None  #: upper end
+    t_lo: float | None  #: the paired t-interval's lower end (below MIN_SEEDS_FOR_IQM seeds)
+    t_hi: float | None
+    seed_sd: float | None  #: SD (ddof 1) of the seeds' means
+    detectable: float | None  #: smallest difference a paired t-test detects at 80% power
+    seeds: int  #: seeds (runs)
+    tasks: int  #: tasks (tracks or references), each seed resampled within it
+    episodes: int  #: evaluation episodes averaged per seed and task
+    per_seed: tuple[float, ...]  #: the seeds' means (first task's)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The fields as a plain dict (for JSON), with ``over: "seeds"``."""
+        return {**asdict(self), "per_seed": list(self.per_seed), "over": "seeds"}
+
+
+def seed_estimate(scores: ArrayLike, seed: int = 0, reps: int = BOOTSTRAP_REPS,
+                  confidence: float = 0.95, name: str = "scores") -> SeedEstimate:
+    """The point over seeds of per-episode ``scores`` with its whole-seed bootstrap CI.
+
+    Args:
+        scores: ``(S, K)``: ``S`` seeds' scores (or paired differences) on the same ``K``
+            evaluation episodes; or ``(S, T, K)`` for ``T`` tasks (tracks or references),
+            each seed resampled within each task.
+        seed: the bootstrap's seed.
+        reps: bootstrap replications.
+        confidence: coverage of the intervals.
+        name: what ``scores`` is, for the error messages.
+
+    Raises:
+        ValueError: naming ``name``, if ``scores`` is not 2- or 3-d, is empty or not finite.
+    """
+    a = np.asarray(scores, dtype=np.float64)
+    if a.ndim == 2:
+        a = a[:, None, :]
+    if a.ndim != 3:
+        raise ValueError(f"{name} must be (seeds, episodes) or (seeds, tasks, episodes), got "
+                         f"shape {np.shape(scores)}")
+    if a.size == 0:
+        raise ValueError(f"{name} is empty (shape {a.shape})")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} holds {np.count_nonzero(~np.isfinite(a))} NaN or infinite "
+                         "values")
+    if isinstance(reps, bool) or not isinstance(reps, int) or reps < 1:
+        raise ValueError(f"reps must be an int >= 1, got {reps!r}")
+    if not 0.0 < confidence < 1.0:
+        raise ValueError(f"confidence must be in (0, 1), got {confidence!r}")
+    means = a.mean(axis=2)  # (S, T): each seed's mean over its episodes
+    s, t = means.shape
+    point = float(_point(means))
+    stat = "iqm" if s >= MIN_SEEDS_FOR_IQM else "mean"
+    per_seed = tuple(float(x) for x in means[:, 0])
+    if s < 2:
+        return SeedEstimate(point, stat, None, None, None, None, None, None, s, t, a.shape[2],
+                            per_seed)
+    lo, hi = seed_interval(means, reps, seed, confidence)
+    seed_means = means.mean(axis=1)  # over tasks: one value per seed
+    sd = float(seed_means.std(ddof=1))
+    t_lo = t_hi = None
+    if s < MIN_SEEDS_FOR_IQM:
+        from scipy.stats import t as student
+
+        half = float(student.ppf((1 + confidence) / 2, s - 1)) * sd / np.sqrt(s)
+        t_lo, t_hi = float(seed_means.mean() - half), float(seed_means.mean() + half)
+    return SeedEstimate(point, stat, float(lo), float(hi), t_lo, t_hi, sd,
+                        detectable_difference(sd, s, 0.8, confidence), s, t, a.shape[2],
+                        per_seed)
