@@ -47,7 +47,6 @@ Forward pass: ``z = clip((obs - mean) / std, -clip, clip)``; each hidden layer
 from __future__ import annotations
 
 import json
-import math
 import os
 import zipfile
 from collections.abc import Mapping
@@ -58,6 +57,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from regq_envs.atomic import atomic_write, write_json
+from regq_envs.numeric import is_finite_real
 
 __all__ = [
     "ANALYTIC_REFERENCES",
@@ -340,7 +340,7 @@ class FetchReachReference:
     step_m: float = 0.05
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.gain) and self.gain > 0):
+        if not (is_finite_real(self.gain) and self.gain > 0):
             raise ValueError(f"gain must be a finite number > 0, got {self.gain}")
 
     def __call__(self, obs: Mapping[str, np.ndarray]) -> np.ndarray:

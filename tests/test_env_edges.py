@@ -62,6 +62,25 @@ def test_a_value_that_is_not_a_finite_number_of_the_right_kind_is_refused_by_nam
         RegQRacing(obs_type="state", **kwargs)
 
 
+def test_the_novice_s_errors_take_numpy_numbers_and_refuse_what_is_not_one():
+    from regq_envs.racing.references import NoviceDriver, NoviceErrors
+
+    bot = RegQRacing(control="steer_pedals", obs_type="state").bot
+    python = NoviceErrors(reaction_delay_s=0.1, lag_s=0.25, steer_noise=0.0, pedal_noise=0.0)
+    ours = NoviceErrors(reaction_delay_s=np.float64(0.1), lag_s=np.float32(0.25),
+                        steer_noise=np.int64(0), pedal_noise=np.float32(0), noise_corr_s=0.5)
+    states = [(0.0, 0.0, 0.0, 10.0, 0.0, 0), (1.0, 0.5, 0.05, 12.0, 0.5, 2)] * 3
+    commands = []
+    for errors in (python, ours):
+        novice = NoviceDriver(bot, errors)
+        novice.reset(np.random.default_rng(0))
+        commands.append([novice.commands_at(*s) for s in states])
+    assert commands[0] == commands[1]
+    for bad in ("0.1", np.nan, True):
+        with pytest.raises(ValueError, match=r"NoviceErrors\.lag_s must be a finite number"):
+            NoviceErrors(lag_s=bad)
+
+
 def test_the_vector_env_takes_numpy_sizes_and_seeds():
     want = RegQRacingVectorEnv(2, obs_type="state", max_episode_steps=5)
     got = RegQRacingVectorEnv(np.int64(2), num_workers=np.int64(1), obs_type="state",

@@ -47,6 +47,7 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from regq_envs.numeric import is_finite_real
 from regq_envs.racing.bot import BotParams, CarState, SimplixBot
 from regq_envs.racing.car import CarSpec
 from regq_envs.racing.track import Track
@@ -113,11 +114,14 @@ class NoviceErrors:
     def __post_init__(self) -> None:
         for name in ("reaction_delay_s", "lag_s", "steer_noise", "pedal_noise"):
             value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0):
+            if not (is_finite_real(value) and value >= 0):
                 raise ValueError(f"NoviceErrors.{name} must be a finite number >= 0, "
                                  f"got {value!r}")
-        if not (math.isfinite(self.noise_corr_s) and self.noise_corr_s > 0):
+        if not (is_finite_real(self.noise_corr_s) and self.noise_corr_s > 0):
             raise ValueError(f"NoviceErrors.noise_corr_s must be > 0, got {self.noise_corr_s!r}")
+        for name in ("reaction_delay_s", "lag_s", "steer_noise", "pedal_noise", "noise_corr_s"):
+            # NumPy numbers are let in and kept as Python floats (no float32 in the driver)
+            object.__setattr__(self, name, float(getattr(self, name)))
 
 
 class NoviceDriver:
