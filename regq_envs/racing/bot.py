@@ -166,8 +166,7 @@ class SimplixBot:
         params: BotParams | None = None,
         steer_limit: float | None = None,
     ) -> None:
-        if steer_limit is not None and not (is_real(steer_limit)
-                                            and 0 < steer_limit <= 1):  # type: ignore[operator]
+        if steer_limit is not None and not (is_real(steer_limit) and 0 < steer_limit <= 1):
             raise ValueError(f"steer_limit must be a number in (0, 1] (a fraction of full lock), "
                              f"got {steer_limit!r}")
         steer_limit = None if steer_limit is None else float(steer_limit)

@@ -135,6 +135,10 @@ class RegQRacing(gym.Env[NDArray[Any], NDArray[np.float32]]):
     | wrong_way_pays | bool | True (v1: False) | whether wrong-way steps earn the speed |
     | wrong_way_window_s | float, None | None (v1: 2.0) | wrong-way time that is recovered, s |
 
+    An int or float argument may be a NumPy number too (``np.float32(0.5)``, ``np.int64(3)``);
+    a bool is not taken for a number. ``RegQRacing(...)`` made directly has the defaults of
+    this table, which are v0's; ``gym.make("RegQRacing-v1")`` sets v1's.
+
     ## Version History
     * v1: wrong-way steps earn 0 (``wrong_way_pays=False``) and 2 s of wrong-way driving is
       recovered (``wrong_way_window_s=2.0``); every other step earns its speed as in v0,

@@ -51,7 +51,7 @@ def check_options(*, control: str, steer_range: float, obs_type: str,
         raise ValueError(f"control must be one of {CONTROLS}, got {control!r}")
     if obs_type not in OBS_TYPES:
         raise ValueError(f"obs_type must be one of {OBS_TYPES}, got {obs_type!r}")
-    if not (is_real(steer_range) and 0 < steer_range <= 1):  # type: ignore[operator]
+    if not (is_real(steer_range) and 0 < steer_range <= 1):
         raise ValueError(f"steer_range must be a number in (0, 1], got {steer_range!r}")
     if is_integer(obs_size):
         size: tuple[object, ...] = (obs_size, obs_size)
@@ -66,11 +66,11 @@ def check_options(*, control: str, steer_range: float, obs_type: str,
     if render_mode is not None and render_mode not in render_modes:
         raise ValueError(f"render_mode must be None or one of "
                          f"{render_modes}, got {render_mode!r}")
-    if not (is_integer(physics_substeps) and 1 <= physics_substeps <= 50):  # type: ignore[operator]
+    if not (is_integer(physics_substeps) and 1 <= physics_substeps <= 50):
         raise ValueError(f"physics_substeps must be an int in [1, 50], "
                          f"got {physics_substeps!r}")
     if not (_finite_above(stuck_window_s, 0) and is_finite_real(stuck_speed_mps)
-            and stuck_speed_mps >= 0):  # type: ignore[operator]
+            and stuck_speed_mps >= 0):
         raise ValueError(f"stuck_window_s must be a number > 0 and stuck_speed_mps a number "
                          f">= 0, got {stuck_window_s!r} and {stuck_speed_mps!r}")
     return int(size[0]), int(size[1])  # type: ignore[call-overload]

@@ -1,9 +1,9 @@
 """A native vector env of the racing task: N cars stepped in one process, or split over workers.
 
-    with gym.make_vec("RegQRacing-v1", num_envs=8, vectorization_mode="vector_entry_point") as envs:
-        ...
-    envs = gym.make_vec("RegQRacing-v1", num_envs=32, vectorization_mode="vector_entry_point",
-                        num_workers=2)              # both cores: 16 cars in each process
+    envs = gym.make_vec("RegQRacing-v1", num_envs=8, vectorization_mode="vector_entry_point")
+    with gym.make_vec("RegQRacing-v1", num_envs=32, vectorization_mode="vector_entry_point",
+                      num_workers=2) as envs:       # both cores: 16 cars in each process
+        obs, infos = envs.reset(seed=0)             # closed when the block ends
 
 Same kwargs as ``gym.make("RegQRacing-v1", ...)`` (plus ``max_episode_steps``, default the
 registered 3000, ``num_workers`` and ``worker_spin_s``). ``gym.make_vec`` hands the class the
@@ -11,12 +11,12 @@ id's registered kwargs, so its cars follow that id's rules. Made directly,
 ``RegQRacingVectorEnv(n, ...)`` has :class:`~regq_envs.racing.env.RegQRacing`'s own defaults,
 which are v0's rules (wrong-way steps pay, no wrong-way recovery); for v1's, use
 ``gym.make_vec("RegQRacing-v1", ...)`` or pass ``**regq_envs.registration.RACING_V1_KWARGS``.
-It follows Gymnasium 1.x's
-conventions: batched observations ``(N, H, W, 3)`` uint8, rewards / terminations /
-truncations ``(N,)``, infos as a dict of arrays with ``_key`` masks, and next-step autoreset
-(the step after an episode ends resets that car and returns its reset observation with reward
-0). With the same seeds it gives the same observations, rewards, flags and infos as
-``SyncVectorEnv`` of N single envs.
+
+It follows Gymnasium 1.x's conventions: batched observations ``(N, H, W, 3)`` uint8, rewards /
+terminations / truncations ``(N,)``, infos as a dict of arrays with ``_key`` masks, and
+next-step autoreset (the step after an episode ends resets that car and returns its reset
+observation with reward 0). With the same seeds it gives the same observations, rewards,
+flags and infos as ``SyncVectorEnv`` of N single envs.
 
 With ``num_workers = W > 1`` the cars are split into W contiguous groups: this process steps
 the first while W - 1 worker processes step the others, and observations come back through one
@@ -342,8 +342,7 @@ class RegQRacingVectorEnv(VectorEnv):
         if options and "reset_mask" in options:
             raise NotImplementedError("reset_mask is not supported by RegQRacingVectorEnv")
         if seed is None or is_integer(seed):
-            seeds = [None if seed is None else int(seed) + i  # type: ignore[arg-type]
-                     for i in range(self.num_envs)]
+            seeds = [None if seed is None else int(seed) + i for i in range(self.num_envs)]
         else:
             seeds = [None if s is None else int(s) if is_integer(s) else s
                      for s in seed]  # type: ignore[union-attr]
