@@ -85,7 +85,7 @@ def _add_evaluate_parser(sub: Any) -> None:
                         "(mean, IQM and 95%% CIs; evaluation.json)")
     ev.add_argument("--run", type=Path, nargs="+", required=True,
                     help="run folders of `racing`; several (seeds of one config) are "
-                         "aggregated with the stratified bootstrap")
+                         "aggregated over seeds (each its mean over the episodes)")
     ev.add_argument("--track", default=None, help="default: the run's track")
     ev.add_argument("--episodes", type=int, default=EVALUATION_EPISODES,
                     help="K, episodes of the evaluation set (starts spread along the lap)")

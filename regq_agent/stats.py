@@ -58,6 +58,7 @@ __all__ = [
     "seed_bootstrap",
     "seed_estimate",
     "seed_interval",
+    "seed_point",
     "trimmed_iqm",
 ]
 
@@ -231,6 +232,13 @@ def _point(means: NDArray[np.float64]) -> NDArray[np.float64]:
     :data:`MIN_SEEDS_FOR_IQM` or more seeds, else their mean; returns ``(...)``."""
     flat = means.reshape(*means.shape[:-2], -1)
     return trimmed_iqm(flat) if means.shape[-2] >= MIN_SEEDS_FOR_IQM else flat.mean(axis=-1)
+
+
+def seed_point(scores: ArrayLike) -> float:
+    """The point over seeds of per-episode ``scores`` ``(S, K)``: each seed's mean over its
+    episodes, then their IQM (:data:`MIN_SEEDS_FOR_IQM` seeds or more) or mean."""
+    a = scores_array(scores)
+    return float(_point(a.mean(axis=1)[:, None]))
 
 
 def seed_bootstrap(means: ArrayLike, reps: int = BOOTSTRAP_REPS, seed: int = 0

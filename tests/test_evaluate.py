@@ -22,6 +22,7 @@ from regq_agent.racing.evaluate import (
     drive_reference,
     evaluate,
     evaluate_run,
+    format_stats,
     load_actor,
     noise_floor,
     pretrained_checkpoint,
@@ -128,6 +129,8 @@ def test_a_trial_reuses_its_seeds_pretrained_evaluation_only_where_it_matches(ti
         "pretrained"]
     reused = evaluate_run(trial, EPISODES, steps=STEPS, reps=REPS)
     assert "the actor records of" in reused["notes"][0]
+    # "same weights" is said with the hash it was checked on
+    assert f"same weights, sha256 {reused['pretrained_sha256'][:12]}" in reused["notes"][0]
     keys = ("returns", "recoveries", "recovery_causes", "laps", "stats")
     assert {k: reused[k] for k in keys} == {k: driven[k] for k in keys}
     assert all(isinstance(c, dict) for c in driven["recovery_causes"]["pretrained"])
@@ -150,16 +153,21 @@ def _evaluation(seed, actor, pre, bot):
             "returns": {"actor": actor, "pretrained": pre, "reference": bot, "bot": bot}}
 
 
-def test_several_runs_are_aggregated_over_seeds_stratified_by_episode():
+def test_several_runs_are_aggregated_over_seeds_each_seed_its_mean_over_episodes():
     bot = [100.0, 200.0, 400.0]
     evals = [_evaluation(s, [b * (1 + 0.01 * s) for b in bot], [b * 0.9 for b in bot], bot)
              for s in range(4)]
     out = aggregate(evals, reps=REPS)
     gain = out["stats"]["gain_vs_pretrained"]
-    assert (gain["runs"], gain["tasks"]) == (4, 3) and out["seeds"] == [0, 1, 2, 3]
-    assert gain["mean"] == pytest.approx(10 + 1.5)  # 10 points + the seeds' 0..3 points
-    assert 10 <= gain["iqm_lo"] < gain["iqm"] < gain["iqm_hi"] <= 13
-    assert out["bootstrap"]["over"] == "runs, by episode"
+    assert (gain["seeds"], gain["episodes"]) == (4, 3) and out["seeds"] == [0, 1, 2, 3]
+    # 10 points + the seeds' 0..3 points: seed means 10 11 12 13, their mean 11.5
+    assert gain["statistic"] == "mean" and gain["point"] == pytest.approx(11.5)
+    assert gain["per_seed"] == pytest.approx([10.0, 11.0, 12.0, 13.0])
+    assert 10 <= gain["lo"] < gain["point"] < gain["hi"] <= 13
+    assert gain["t_lo"] < gain["lo"] and gain["hi"] < gain["t_hi"]
+    assert gain["seed_sd"] == pytest.approx(np.std([10, 11, 12, 13], ddof=1))
+    assert out["bootstrap"]["over"] == "seeds" and gain["over"] == "seeds"
+    assert "t-interval" in format_stats(out["stats"], "four seeds")
     evals[1]["returns"] = dict(evals[1]["returns"], pretrained=None)
     assert "gain_vs_pretrained" not in aggregate(evals, reps=REPS)["stats"]
 
@@ -195,7 +203,7 @@ def test_evaluate_over_two_runs_drives_the_bot_once(tiny_run, tmp_path, monkeypa
     monkeypatch.setattr(ac, "drive_reference", lambda *a, **k: calls.append(a) or real(*a, **k))
     out = evaluate([tiny_run, other], 2, steps=5, reps=REPS)
     assert len(calls) == 1
-    assert out["stats"]["gain_vs_pretrained"]["runs"] == 2
+    assert out["stats"]["gain_vs_pretrained"]["seeds"] == 2
 
 
 @pytest.mark.parametrize(

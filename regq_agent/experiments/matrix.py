@@ -11,8 +11,9 @@ labels. Each (method, seed) is one job of the sweep runner (:func:`run_matrix_tr
 does, in order:
 
 1. the seed's shared stages (bot baseline, dataset, features, pretraining) into
-   ``seed<S>/pretrained`` unless they are done, under a lock the seed's other jobs wait on, and
-   that pretrained actor's evaluation (the ``pretrained`` rows);
+   ``seed<S>/pretrained`` unless they are done (never again where the seed's start is
+   committed), under a lock the seed's other jobs wait on, and that pretrained actor's
+   evaluation (the ``pretrained`` rows);
 2. the method's epochs from it into ``seed<S>/peer_<method>`` (resumable);
 3. the final actor on the fixed evaluation set (:mod:`regq_agent.racing.evaluate`: K episodes
    with starts spread along the lap, beside the reference, the default bot and the pretrained
@@ -28,21 +29,25 @@ so one floor per control serves every reference of that control: the tables copy
 control's other references (:func:`shared_floors`), beside their own reference and DAgger.
 
 A job whose small files are in ``<results>`` is skipped, even on a new machine with no
-``<out>``. A seed's pretraining made again (its checkpoint lost with a machine) reuses its
-committed evaluations only if its weights are bit-identical to the ones that drove them
-(``actor_sha256``); otherwise it is driven again for the new trials' pairing, and the committed
-rows, of the actor the seed's earlier trials started from, are kept. Each trial's evaluation
-holds the pretrained returns it was paired with (``pretrained_sha256``).
+``<out>``. A seed's start (its pretrained actor, per reference and control) is made once,
+recorded with its sha256 (``start.json``, beside the checkpoint and in ``<results>``) and
+reused by every method of the seed; each trial's evaluation records the start it was paired
+with (``pretrained_sha256``), which must be that one. The runner never makes a start again:
+where the seed's start is committed but its checkpoint is not in ``<out>`` (a new machine), or
+is another actor, it stops with an error naming the hashes; copy the seed's pretrained folder
+into ``<out>`` to go on.
 
 The tables are rebuilt from every evaluation under ``<results>``
 (:mod:`regq_agent.experiments.benchmark`; evaluations whose reference or bot rows differ from
 the others' are named): ``<results>.csv`` per run and track, ``<results>_summary.csv`` over
-seeds (IQM, stratified-bootstrap 95% CIs, gains paired per episode against the pretrained actor
-and DAgger), and ``<results>_<R>-<control>.png`` per reference: % of the default bot against
-samples over the trials' test rounds (Algorithm 1's own test episodes; their baseline round is
-the reference's, and the default bot's on the same seeds is cached in
-``seed<S>/default_bot.json``), the IQM with a CI band per method, the SAC floor from its own
-evaluations, and the reference's level on the same test episodes and on the evaluation set.
+seeds (per seed the mean over the evaluation set; over seeds the mean, IQM from 10 seeds, with
+a whole-seed bootstrap 95% CI and a t-interval beside it; gains paired per episode against the
+pretrained actor and DAgger), and ``<results>_<R>-<control>.png`` per reference: % of the
+default bot against samples over the trials' test rounds (Algorithm 1's own test episodes;
+their baseline round is the reference's, and the default bot's on the same seeds is cached in
+``seed<S>/default_bot.json``), the mean over seeds with a whole-seed CI band per method, the
+SAC floor from its own evaluations, and the reference's level on the same test episodes and on
+the evaluation set.
 """
 
 from __future__ import annotations
@@ -60,10 +65,12 @@ from regq_agent.cli import Parser, UsageError, invoked_as
 from regq_agent.experiments import compare
 from regq_agent.experiments import sweep as sw
 from regq_agent.experiments.benchmark import (
+    REMADE_STARTS_FILE,
     benchmark_rows,
     differing_episodes,
     drive_key,
     evaluation_order,
+    load_remade_starts,
     read_evaluations,
     summary_rows,
     warn_driver_disagreements,
@@ -104,7 +111,7 @@ __all__ = ["DEFAULT_BOT_FILE", "SMALL_FILES", "cell_dir", "default_bot_mean", "e
 ENV_ID = "RegQRacing-v1"
 #: A trial's files that are copied to the results folder (no checkpoint, no dataset).
 SMALL_FILES = ("config.json", "metrics.csv", "summary.json", "diagnostics.csv", "done.json",
-               "fig3.png", "eval.csv")
+               "fig3.png", "eval.csv", "start.json")
 #: What ``--methods`` takes: the comparison's methods and variants, and ``pretrained`` (each
 #: seed's shared stages and their evaluation alone, which every other job also runs first).
 METHOD_CHOICES = (PRETRAINED, *compare.CHOICES, SAC)
@@ -144,52 +151,85 @@ def _copy_small_files(run: Path, dest: Path) -> None:
             shutil.copy2(path, dest / path.name)
 
 
-def _restore_evaluations(dest: Path, run: Path) -> None:
-    """Copy the committed evaluations in ``dest`` back into the re-made run folder ``run``
-    where they were driven by the same actor (:func:`actor_fingerprint`), so that neither
-    it nor its seed's trials drive it again; an evaluation of other weights (pretraining
-    re-made on another kind of CPU) is left to be driven anew."""
-    from regq_agent.racing.actors import actor_fingerprint, load_actor
+#: A seed's start record, beside its pretraining and its committed small files.
+START_FILE = "start.json"
 
-    todo = [p for p in sorted(dest.glob("evaluation_*.json")) if not (run / p.name).exists()]
-    if not todo:
-        return
-    sha = actor_fingerprint(load_actor(run / CHECKPOINT))
-    for path in todo:
-        if json.loads(path.read_text()).get("actor_sha256") == sha:
+
+def committed_start(pre_dest: Path) -> str | None:
+    """The sha256 of the seed's committed start in ``pre_dest`` (``<results>/<cell>/seed<S>/
+    pretrained``): its :data:`START_FILE`, else the ``actor_sha256`` of its evaluations;
+    ``None`` where nothing is committed.
+
+    Raises:
+        UsageError: the committed files name two starts (both named).
+    """
+    shas = set()
+    if (pre_dest / START_FILE).exists():
+        shas.add(json.loads((pre_dest / START_FILE).read_text())["sha256"])
+    for path in sorted(pre_dest.glob("evaluation*.json")):
+        sha = json.loads(path.read_text()).get("actor_sha256")
+        if sha is not None:
+            shas.add(sha)
+    if len(shas) > 1:
+        raise UsageError(f"{pre_dest}: the committed files name {len(shas)} starts "
+                         f"({', '.join(sorted(shas))}); one start per seed")
+    return next(iter(shas), None)
+
+
+def _restore_evaluations(dest: Path, run: Path, sha: str) -> None:
+    """Copy the committed evaluations in ``dest`` of the start ``sha`` back into the run
+    folder ``run`` (one that lost them), so that neither it nor its seed's trials drive it
+    again."""
+    for path in sorted(dest.glob("evaluation_*.json")):
+        if not (run / path.name).exists() and json.loads(
+                path.read_text()).get("actor_sha256") == sha:
             shutil.copy2(path, run / path.name)
 
 
-def _other_actor(dest: Path, run: Path) -> str | None:
-    """The ``actor_sha256`` of a committed evaluation in ``dest`` that is not the one of the
-    same track's evaluation in ``run`` (a pretraining re-made on another kind of CPU), or
-    None where they agree or one side has none."""
-    for path in sorted(dest.glob("evaluation_*.json")):
-        if (run / path.name).exists():
-            sha = json.loads(path.read_text()).get("actor_sha256")
-            if sha != json.loads((run / path.name).read_text()).get("actor_sha256"):
-                return str(sha)
-    return None
-
-
 def _pretrained_stage(cfg: RacingConfig, cell: Path, tracks: tuple[str, ...], episodes: int,
-                      eval_seed: int, eval_steps: int | None, dest_cell: Path) -> None:
-    """Step 1 of :func:`run_matrix_trial`: the seed's pretraining (unless done), under a lock
-    the seed's other jobs wait on, its evaluation on every track and its small files."""
+                      eval_seed: int, eval_steps: int | None, dest_cell: Path) -> str:
+    """Step 1 of :func:`run_matrix_trial`: the seed's start, made once. Under a lock the
+    seed's other jobs wait on: its pretraining (only where no start of the seed exists), its
+    sha256 in :data:`START_FILE`, its evaluation on every track and its small files. Returns
+    the start's sha256.
+
+    Raises:
+        UsageError: the seed's start is committed but its checkpoint is not in ``cell``, or
+            the checkpoint there is another actor (both hashes named): a start is never made
+            again, since another pretraining is another actor and its trials would not pair
+            with the seed's others.
+    """
+    from regq_agent.racing.actors import actor_fingerprint, load_actor
+
     pre = sw.pretrained_dir(cell, cfg.seed)
     pre_dest = dest_cell / f"seed{cfg.seed}" / PRETRAINED
     with hold_run(cell / f"seed{cfg.seed}", wait=True):  # one pretraining per seed
+        committed = committed_start(pre_dest)
+        if committed is not None and not sw._pretrained(cell, cfg.seed):
+            raise UsageError(f"{pre_dest}: seed {cfg.seed}'s start {committed} exists, but its "
+                             f"checkpoint is not in {pre}: copy that pretrained folder there. "
+                             "The runner does not make a start again (it would be another "
+                             "actor, unpaired with the seed's other trials)")
         sw.run_pretrained(cfg, cell)
-        _restore_evaluations(pre_dest, pre)
+        sha = actor_fingerprint(load_actor(pre / CHECKPOINT))
+        if committed is not None and sha != committed:
+            raise UsageError(f"{pre}: its pretrained actor is {sha}, but seed {cfg.seed}'s "
+                             f"committed start ({pre_dest}) is {committed}: restore the "
+                             "committed start's checkpoint there")
+        write_json(pre / START_FILE, {"sha256": sha, "checkpoint": str(pre / CHECKPOINT)})
+        _restore_evaluations(pre_dest, pre, sha)
         evaluate_trial(str(pre), tracks, episodes, eval_seed, eval_steps, PRETRAINED,
                        cfg.torch_threads)
-        other = _other_actor(pre_dest, pre)
-        if other:
-            print(f"{pre_dest}: committed rows are of another pretrained actor ({other[:12]}, "
-                  f"the one the seed's earlier trials started from); kept. This machine's "
-                  f"pretraining is paired only with its own trials.")
-        else:
-            _copy_small_files(pre, pre_dest)
+        _copy_small_files(pre, pre_dest)
+    return sha
+
+
+def _check_start(run: Path, start: str) -> None:
+    """Refuse a trial whose evaluations were paired with another start than ``start``."""
+    for path in sorted(run.glob("evaluation*.json")):
+        got = json.loads(path.read_text()).get("pretrained_sha256")
+        if got != start:
+            raise UsageError(f"{path}: paired with the start {got}, not the seed's {start}")
 
 
 def _sac_trial(cfg: RacingConfig, cell: Path, tracks: tuple[str, ...], episodes: int,
@@ -247,10 +287,11 @@ def run_matrix_trial(cfg: RacingConfig, cell: Path, method: str, tracks: tuple[s
     run, dest = sw.trial_dir(cell, name, seed), dest_cell / f"seed{seed}" / name
     if trial_done(dest, tracks, mcfg.epochs):
         return str(run)
-    _pretrained_stage(cfg, cell, tracks, episodes, eval_seed, eval_steps, dest_cell)
+    start = _pretrained_stage(cfg, cell, tracks, episodes, eval_seed, eval_steps, dest_cell)
     compare.run_peer(mcfg, cell, method)
     evaluate_trial(str(run), tracks, episodes, eval_seed, eval_steps, method,
                    cfg.torch_threads)
+    _check_start(run, start)
     _copy_small_files(run, dest)
     return str(run)
 
@@ -331,15 +372,18 @@ def shared_floors(evals: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
 
 def tables(results: Path, reps: int = BOOTSTRAP_REPS) -> list[dict[str, Any]]:
     """The benchmark's tables and plots, rebuilt from every evaluation under ``results``
-    (with each control's SAC floor shared, :func:`shared_floors`): ``<results>.csv``,
+    (with each control's SAC floor shared, :func:`shared_floors`; trials from the re-made starts
+that ``<results>/remade_starts.json`` names marked and left unpaired with trials of another
+start, any other start that differs refused): ``<results>.csv``,
     ``<results>_summary.csv``, ``<results>_<R>-<control>.png``, ``<results>_gains.png``
     (:func:`~regq_agent.experiments.plots.plot_gains`, the README's figure) and the plan's done and
     missing trials, ``<results>_cells.csv`` (:mod:`regq_agent.experiments.matrix_status`)."""
     evals = read_evaluations([results])
     warn_driver_disagreements(evals)
     evals = sorted([*evals, *shared_floors(evals)], key=evaluation_order)
-    write_table(results.with_suffix(".csv"), benchmark_rows(evals, reps))
-    summary = summary_rows(evals, reps)
+    remade = load_remade_starts(results / REMADE_STARTS_FILE)
+    write_table(results.with_suffix(".csv"), benchmark_rows(evals, reps, remade=remade))
+    summary = summary_rows(evals, reps, remade=remade)
     write_table(results.with_name(f"{results.name}_summary.csv"), summary)
     plot_gains(results.with_name(f"{results.name}_gains.png"), summary)
     cells = sorted(p for p in results.iterdir() if p.is_dir())
@@ -413,7 +457,9 @@ def main(argv: list[str] | None = None) -> int:
                 f"{r['pct_bot']:6.1f}% of the bot")
         for name in ("gain_vs_pretrained", "gain_vs_dagger", "gain_vs_reference"):
             if r.get(name) is not None:
-                line += (f"; {name} {r[name]:+.1f} "
-                         f"[{r[name + '_lo']:+.1f}, {r[name + '_hi']:+.1f}]")
-        print(line)
+                line += f"; {name} {r[name]:+.1f}"
+                for lo, hi, label in (("_lo", "_hi", ""), ("_t_lo", "_t_hi", "t ")):
+                    if r.get(name + lo) is not None:
+                        line += f" {label}[{r[name + lo]:+.1f}, {r[name + hi]:+.1f}]"
+        print(f"{line} ({r['interval']})")
     return 0

@@ -3,12 +3,13 @@
 Each trial's test rounds (Algorithm 1's own test episodes; their baseline round is the
 reference's) are read from ``seed<S>/peer_<method>/metrics.csv`` and scaled by the default
 bot's mean on the same seeds (:func:`default_bot_mean`, cached in ``seed<S>/default_bot.json``).
-:func:`plot_reference` draws the IQM over seeds x test episodes with its 95% CI band per
-method, the SAC floor from its own evaluations, and the reference's level on the same test
-episodes and on the evaluation set. A method whose trials started from a pretrained actor other
-than the seed's committed one (a pretraining re-made on another machine; each trial's
-evaluation names it in ``pretrained_sha256``) is labelled so in the legend: its first point is
-that start's test round, not the committed ``pretrained`` row's.
+:func:`plot_reference` draws, per method, each seed's mean over its test episodes, their mean
+over seeds and a 95% CI band from a bootstrap of whole seeds
+(:func:`regq_agent.stats.seed_estimate`), the SAC floor from its own evaluations, and the
+reference's level on the same test episodes and on the evaluation set. A method whose trials
+started from a pretrained actor other than the seed's committed one (a pretraining re-made on
+another machine; each trial's evaluation names it in ``pretrained_sha256``) is labelled so in
+the legend: its first point is that start's test round, not the committed ``pretrained`` row's.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from regq_agent.experiments import sweep as sw
 from regq_agent.experiments.benchmark import read_evaluations
 from regq_agent.experiments.compare import PRETRAINED  # also the seed's shared stages' folder
 from regq_agent.racing.config import RacingConfig
-from regq_agent.stats import BOOTSTRAP_REPS, interval_estimate
+from regq_agent.stats import BOOTSTRAP_REPS, seed_estimate
 from regq_envs.atomic import write_json
 
 __all__ = ["DEFAULT_BOT_FILE", "default_bot_mean", "plot_reference", "reference_on_tests",
@@ -156,7 +157,8 @@ def plot_reference(cell: Path, path: Path, reps: int = BOOTSTRAP_REPS,
     """% of the default bot against samples for one reference's trials under ``cell``
     (``seed<S>/peer_<method>/metrics.csv``, and the SAC floor's ``seed<S>/sac/eval.csv``, or
     that of the first of ``shared_floors``, the same control's other cells, that has one):
-    the IQM over seeds x test episodes with its 95% CI band per method, and the reference's
+    the mean over seeds of each seed's mean over its test episodes with a whole-seed 95% CI
+    band per method, and the reference's
     own level as lines: on the same test episodes (:func:`reference_on_tests`) and on the
     evaluation set."""
     from regq_agent.experiments.plots import _save, plt
@@ -173,11 +175,11 @@ def plot_reference(cell: Path, path: Path, reps: int = BOOTSTRAP_REPS,
         for samples in sorted(by_samples):
             seeds = by_samples[samples]
             k = min(len(s) for s in seeds)
-            est = interval_estimate(np.array([s[:k] for s in seeds]), reps=reps)
+            est = seed_estimate(np.array([s[:k] for s in seeds]), reps=reps)
             xs.append(samples)
-            mid.append(est.iqm)
-            lo.append(est.iqm_lo)
-            hi.append(est.iqm_hi)
+            mid.append(est.point)
+            lo.append(est.point if est.lo is None else est.lo)  # one seed: no band
+            hi.append(est.point if est.hi is None else est.hi)
         (line,) = ax.plot(xs, mid, marker="o", label=method)
         ax.fill_between(xs, lo, hi, color=line.get_color(), alpha=0.15)
     levels = [np.mean(np.array(e["returns"]["reference"]) / np.array(e["returns"]["bot"]))
@@ -193,7 +195,8 @@ def plot_reference(cell: Path, path: Path, reps: int = BOOTSTRAP_REPS,
                    label=f"reference ({name}), evaluation set")
     ax.set_xlabel("env samples after pretraining (SAC: from scratch)")
     ax.set_ylabel("% of the default bot's return")
-    ax.set_title(f"{cell.name}: IQM over seeds x test episodes, 95% CI")
+    ax.set_title(f"{cell.name}: per seed the mean of its test episodes; mean over seeds, "
+                 "band: 95% CI resampling whole seeds", fontsize=9)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     _save(fig, path)

@@ -207,20 +207,24 @@ def plot_gains(path: Path, rows: Sequence[Mapping[str, Any]], track: str = "defa
             default bot's return (its return on the same episode is 100).
         track: the track whose rows are drawn (``default`` is the training track).
 
-    A point is the IQM over seeds x episodes of (method - reference) per episode, the bar its
-    95% CI. Those CIs are rliable's stratified bootstrap with each episode a stratum, which
-    resamples seeds within an episode, not whole seeds; the caption says so. Raises
-    ``ValueError`` when no row of a known reference has a gain on ``track``.
+    A point is the mean over seeds (the IQM from 10 seeds) of each seed's mean over the
+    evaluation episodes of (method - reference) per episode; the thick bar is its 95% CI from a
+    bootstrap that resamples whole seeds, the thin line beside it the t-interval (below 10
+    seeds, ``gain_vs_reference_t_lo`` and ``_t_hi``, where the rows have them); the caption
+    says so. Raises ``ValueError`` when no row of a known reference has a gain on ``track``.
     """
-    panels: dict[str, list[tuple[str, float, float, float, float]]] = {}
+    panels: dict[str, list[tuple[str, float, float, float, float, float, float]]] = {}
     for r in rows:
         gain = _number(r.get("gain_vs_reference"))
         if r["track"] != track or gain is None or r["method"] not in GAIN_METHODS:
             continue
         lo, hi = _number(r["gain_vs_reference_lo"]), _number(r["gain_vs_reference_hi"])
+        lo = gain if lo is None else lo
+        hi = gain if hi is None else hi
+        t_lo, t_hi = (_number(r.get(f"gain_vs_reference_t_{end}")) for end in ("lo", "hi"))
         panels.setdefault(r["reference"], []).append(
-            (r["method"], gain, gain if lo is None else lo, gain if hi is None else hi,
-             float(r["pct_bot"])))
+            (r["method"], gain, lo, hi, float(r["pct_bot"]),
+             lo if t_lo is None else t_lo, hi if t_hi is None else t_hi))
     references = [ref for ref in GAIN_REFERENCES if ref in panels]
     references += sorted(set(panels) - set(GAIN_REFERENCES))
     if not references:
@@ -228,16 +232,17 @@ def plot_gains(path: Path, rows: Sequence[Mapping[str, Any]], track: str = "defa
     order = list(GAIN_METHODS)
     fig, axes = plt.subplots(1, len(references), figsize=(3.9 * len(references) + 1.6, 4.4),
                              dpi=110, sharey=True, squeeze=False)
-    lows = [p[2] for points in panels.values() for p in points]
-    highs = [p[3] for points in panels.values() for p in points]
+    lows = [min(p[2], p[5]) for points in panels.values() for p in points]
+    highs = [max(p[3], p[6]) for points in panels.values() for p in points]
     xlim = (min([*lows, 0.0]) - 4.0, max([*highs, 0.0]) + 14.0)  # room for the % labels
     for ax, reference in zip(axes[0], references, strict=True):
-        for method, gain, lo, hi, pct in panels[reference]:
+        for method, gain, lo, hi, pct, t_lo, t_hi in panels[reference]:
             y = order.index(method)
             color = "C3" if method in ("regq", "regq_critic") else "C0"
+            ax.plot([t_lo, t_hi], [y + 0.22, y + 0.22], color=color, lw=0.8, alpha=0.7)
             ax.errorbar(gain, y, xerr=[[gain - lo], [hi - gain]], fmt="o", color=color,
-                        ms=5, capsize=3, lw=1.4)
-            ax.annotate(f"{pct:.1f}%", (max(hi, 0.0), y), xytext=(5, 0),
+                        ms=5, capsize=3, lw=1.8)
+            ax.annotate(f"{pct:.1f}%", (max(hi, t_hi, 0.0), y), xytext=(5, 0),
                         textcoords="offset points", va="center", fontsize=8, color="0.3")
         ax.axvline(0.0, color="k", lw=1.0, ls="--")
         ax.set_xlim(*xlim)
@@ -251,8 +256,9 @@ def plot_gains(path: Path, rows: Sequence[Mapping[str, Any]], track: str = "defa
     fig.suptitle(f"RegQRacing-v1, {track} track: each method minus the reference it learnt from,"
                  " paired per episode\n(left of 0: below the reference; grey: the method's % of "
                  "the default bot)", fontsize=10)
-    fig.text(0.5, 0.01, "point: IQM over seeds x evaluation episodes; bar: 95% CI from rliable's "
-             "stratified bootstrap with episodes as strata\n(it resamples seeds within each "
-             "episode, not whole seeds)", ha="center", fontsize=8.5, color="0.25")
+    fig.text(0.5, 0.01, "point: mean over seeds of each seed's mean over the evaluation "
+             "episodes; thick bar: 95% CI from a bootstrap of whole seeds;\nthin line above it: "
+             "the 95% t-interval over seeds (with few seeds the bootstrap's is too narrow)",
+             ha="center", fontsize=8.5, color="0.25")
     fig.tight_layout(rect=(0, 0.07, 1, 1))  # tight_layout leaves room for the suptitle
     _save(fig, path, tight=False)

@@ -21,8 +21,10 @@ with the trainer's :class:`~regq_agent.racing.data.LockstepActor`):
 
 Per episode it compares the final actor with the pretrained actor and with the reference, in
 points of the bot's return (:func:`regq_agent.stats.paired_gain`), and prints the mean, the IQM
-and the IQM's 95% CI of each: over the episodes for one run, over the runs (seeds of one
-config) with the episodes as strata (rliable's stratified bootstrap) for several. Each run
+and the IQM's 95% CI of each over the episodes for one run (an interval about that one
+trained actor, not about the method); for several runs (seeds of one config) each seed's mean
+over the episodes, then the mean over seeds with a 95% CI from a bootstrap of whole seeds and
+a t-interval beside it (:func:`regq_agent.stats.seed_estimate`). Each run
 folder gets ``evaluation.json`` (written atomically): every actor's per-episode returns, so
 tables over seeds are built from it without driving again
 (:mod:`regq_agent.experiments.benchmark`).
@@ -60,7 +62,14 @@ from regq_agent.racing.actors import (
     pretrained_checkpoint,
 )
 from regq_agent.racing.config import RacingConfig
-from regq_agent.stats import BOOTSTRAP_REPS, interval_estimate, over_episodes, paired_gain, pct_of
+from regq_agent.stats import (
+    BOOTSTRAP_REPS,
+    interval_estimate,
+    over_episodes,
+    paired_gain,
+    pct_of,
+    seed_estimate,
+)
 from regq_envs.atomic import write_json
 from regq_envs.racing.evaluation import (
     EVALUATION_EPISODES,
@@ -88,6 +97,7 @@ __all__ = [
     "noise_floor",
     "pretrained_checkpoint",
     "record_rows",
+    "seed_estimates",
 ]
 
 EVALUATION_FILE = "evaluation.json"
@@ -143,10 +153,8 @@ def record_rows(records: Sequence[EpisodeRecord]) -> dict[str, list[Any]]:
             "recovery_causes": [r.recovery_causes for r in records]}
 
 
-def estimates(returns: dict[str, NDArray[np.float64]], seed: int,
-               reps: int) -> dict[str, dict[str, float | int]]:
-    """The evaluation's statistics of per-actor returns ``(runs, K)`` (``pretrained`` may be
-    absent): % of the bot and paired gains, each as :class:`~regq_agent.stats.Estimate`."""
+def _scores(returns: dict[str, NDArray[np.float64]]) -> dict[str, NDArray[np.float64]]:
+    """Per-episode scores ``(runs, K)`` of per-actor returns: % of the bot, paired gains."""
     bot = returns["bot"]
     scores: dict[str, NDArray[np.float64]] = {
         f"{name}_pct_bot": pct_of(returns[name], bot)
@@ -155,11 +163,27 @@ def estimates(returns: dict[str, NDArray[np.float64]], seed: int,
     if "pretrained" in returns:
         scores["gain_vs_pretrained"] = paired_gain(returns["actor"], returns["pretrained"], bot)
     scores["gain_vs_reference"] = paired_gain(returns["actor"], returns["reference"], bot)
+    return scores
+
+
+def estimates(returns: dict[str, NDArray[np.float64]], seed: int,
+              reps: int) -> dict[str, dict[str, float | int]]:
+    """One run's statistics of per-actor returns ``(1, K)`` (``pretrained`` may be absent): %
+    of the bot and paired gains, each as :class:`~regq_agent.stats.Estimate` over the run's
+    K episodes (an interval about this one trained actor, not over seeds)."""
     out = {}
-    for name, s in scores.items():
-        layout = over_episodes(s, name) if s.shape[0] == 1 else s
-        out[name] = interval_estimate(layout, seed=seed, reps=reps, name=name).to_dict()
+    for name, s in _scores(returns).items():
+        out[name] = interval_estimate(over_episodes(s, name), seed=seed, reps=reps,
+                                      name=name).to_dict()
     return out
+
+
+def seed_estimates(returns: dict[str, NDArray[np.float64]], seed: int,
+                   reps: int) -> dict[str, dict[str, Any]]:
+    """Several runs' (seeds') statistics of per-actor returns ``(seeds, K)``: each seed's mean
+    over its episodes, then :func:`~regq_agent.stats.seed_estimate` over the seeds."""
+    return {name: seed_estimate(s, seed=seed, reps=reps, name=name).to_dict()
+            for name, s in _scores(returns).items()}
 
 
 def _set_threads(n: int | None) -> int:
@@ -192,8 +216,8 @@ def _pretrained_records(run: Path, final: RunActor, final_sha: str, pre_path: Pa
     cached = None if pre_path.parent == run else _cached_actor_records(
         shared, cfg, eval_set, steps, track, threads, sha)
     if cached is not None:
-        notes.append(f"pretrained: the actor records of {shared} (same weights, set, env, "
-                     "steps and threads)")
+        notes.append(f"pretrained: the actor records of {shared} (same weights, sha256 "
+                     f"{sha[:12]}; same set, env, steps and threads)")
         return cached, sha
     return drive_actor(pretrained, eval_set, steps, track, pool=pool), sha
 
@@ -311,7 +335,8 @@ def _same(evals: Sequence[dict[str, Any]], key: Callable[[dict[str, Any]], Any],
 def aggregate(evals: Sequence[dict[str, Any]], reps: int = BOOTSTRAP_REPS,
               bootstrap_seed: int = 0) -> dict[str, Any]:
     """The statistics of several runs' ``evaluation.json`` contents (seeds of one config) over
-    the runs, stratified by episode; one run's are over its episodes."""
+    the seeds, each seed its mean over the episodes (:func:`seed_estimates`); one run's are
+    over its episodes."""
     if not evals:
         raise ValueError("no evaluations to aggregate")
     _same(evals, lambda e: (e["track"], e["steps"], e["set"]["seeds"],
@@ -320,10 +345,11 @@ def aggregate(evals: Sequence[dict[str, Any]], reps: int = BOOTSTRAP_REPS,
           "method, reference or control")
     names = [k for k in ACTORS if all(e["returns"][k] is not None for e in evals)]
     returns = {k: np.array([e["returns"][k] for e in evals]) for k in names}
+    one = len(evals) == 1
     return {"runs": [e["run"] for e in evals], "seeds": [e["seed"] for e in evals],
             "bootstrap": {"reps": reps, "seed": bootstrap_seed,
-                          "over": "episodes" if len(evals) == 1 else "runs, by episode"},
-            "stats": estimates(returns, bootstrap_seed, reps)}
+                          "over": "episodes" if one else "seeds"},
+            "stats": (estimates if one else seed_estimates)(returns, bootstrap_seed, reps)}
 
 
 #: The printed lines: statistic, label.
@@ -337,8 +363,22 @@ _LINES = (
 )
 
 
-def format_stats(stats: dict[str, dict[str, float | int]], title: str) -> str:
-    """The statistics as a small text table: mean, IQM and the IQM's 95% CI per line."""
+def format_stats(stats: dict[str, dict[str, Any]], title: str) -> str:
+    """The statistics as a small text table. One run's (over its episodes): mean, IQM and the
+    IQM's 95% CI per line. Several seeds' (:func:`seed_estimates`): the point over seeds, the
+    whole-seed bootstrap CI, the t-interval (below 10 seeds), the seeds' SD and the smallest
+    difference detectable with 80% power."""
+    if any("point" in s for s in stats.values()):
+        lines = [title, f"{'':42s} {'over seeds':>10s}   95% CI (whole seeds)   t-interval"
+                        "          seed SD   detectable"]
+        for name, label in _LINES:
+            if name in stats:
+                s = stats[name]
+                t = (f"[{s['t_lo']:.1f}, {s['t_hi']:.1f}]" if s.get("t_lo") is not None
+                     else "-")
+                lines.append(f"{label:42s} {s['point']:10.1f}   [{s['lo']:.1f}, {s['hi']:.1f}]"
+                             f"{'':8s} {t:18s}  {s['seed_sd']:7.1f}   {s['detectable']:.1f}")
+        return "\n".join(lines)
     lines = [title, f"{'':42s} {'mean':>7s} {'IQM':>7s}   95% CI of the IQM"]
     for name, label in _LINES:
         if name in stats:
@@ -364,9 +404,9 @@ def evaluate(runs: Sequence[Path], episodes: int = EVALUATION_EPISODES,
     summary = (aggregate(evals, reps, bootstrap_seed) if len(evals) > 1 else
                {"runs": [e["run"]], "seeds": [e["seed"]], "bootstrap": e["bootstrap"],
                 "stats": e["stats"]})  # one run: its own statistics, over its episodes
-    over = ("over its episodes" if len(evals) == 1 else
-            f"over {len(evals)} runs (seeds {', '.join(str(x['seed']) for x in evals)}), "
-            "stratified by episode")
+    over = ("over its episodes (one run: not an interval over seeds)" if len(evals) == 1 else
+            f"over {len(evals)} seeds ({', '.join(str(x['seed']) for x in evals)}), each "
+            "its mean over the episodes, whole seeds resampled")
     title = (f"{e['method']} (reference {e['reference']}), epoch {e['epoch']}, "
              f"{episodes} evaluation episodes of {e['steps']} steps on {e['track']}; "
              f"statistics {over}")
