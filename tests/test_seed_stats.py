@@ -46,7 +46,7 @@ def per_episode_interval(y: np.ndarray, reps: int, seed: int = 0) -> tuple[np.nd
 
 
 def coverage(lo: np.ndarray, hi: np.ndarray) -> float:
-    return float(np.mean((lo <= TRUE_MEAN) & (TRUE_MEAN <= hi)))
+    return float(np.mean((lo <= TRUE_MEAN) & (hi >= TRUE_MEAN)))
 
 
 def test_at_10_seeds_the_seed_interval_covers_the_true_mean_and_the_episode_one_does_not():

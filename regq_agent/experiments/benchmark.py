@@ -17,8 +17,9 @@ seed: its means over its episodes, and no interval (``interval`` says so). Colum
   summary row's ``seed`` lists its seeds (``"0 1 2"``), ``seeds`` counts them;
 - ``start_sha256``: the first 12 hex digits of the start (pretrained actor) of each seed's
   trial (:func:`start_of`); ``start_matches``: ``yes`` where it is the seed's committed start
-  (the seed's ``pretrained`` evaluation's ``actor_sha256``), ``no: seed <S> ...`` (naming the seeds) where it
-  is a known re-made start (:func:`load_remade_starts`), empty where a hash is missing;
+  (the seed's ``pretrained`` evaluation's ``actor_sha256``), ``no: seed <S> ...`` (naming
+  the seeds) where it is a known re-made start (:func:`load_remade_starts`), empty where a
+  hash is missing;
 - ``interval``: what the intervals are over (``one seed: no interval`` on a run's row);
 - ``mean_return``: the final actor's mean return on the evaluation set;
 - ``pct_reference``: its % of the run's reference's return on the same episode;
