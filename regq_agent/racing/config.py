@@ -428,7 +428,8 @@ def to_dict(config: RacingConfig) -> dict[str, Any]:
 
 
 def from_dict(data: dict[str, Any], cls: type[RacingConfig] = RacingConfig) -> RacingConfig:
-    """Inverse of :func:`to_dict`; unknown keys raise ``ValueError``, missing keys get defaults.
+    """Inverse of :func:`to_dict`; unknown keys raise ``ValueError``, missing keys get defaults
+    (but a missing ``env_id`` is ``RegQRacing-v0``, the env of every run saved before the field).
 
     A run's ``config.json`` also holds its provenance under ``"run"``, which is skipped.
     """
@@ -464,5 +465,7 @@ def check_compatible(cfg: RacingConfig, other: RacingConfig, source: object,
                  "dataset_in_replay", *RL_OPTIONS}
     diff = sorted(k for k in mine if k not in free and mine[k] != theirs.get(k))
     if diff:
+    # a config saved before env_id was a field ran the only env there was then, v0
+    data.setdefault("env_id", "RegQRacing-v0")
         raise UsageError(f"checkpoint {source} was made with another configuration "
                          f"(differs in {', '.join(diff)})")
