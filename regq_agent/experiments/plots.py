@@ -257,7 +257,7 @@ def plot_gains(path: Path, rows: Sequence[Mapping[str, Any]], track: str = "defa
                  " paired per episode\n(left of 0: below the reference; grey: the method's % of "
                  "the default bot)", fontsize=10)
     fig.text(0.5, 0.01, "point: mean over seeds of each seed's mean over the evaluation "
-             "episodes; thick bar: 95% CI from a bootstrap of whole seeds;\nthin line above it: "
+             "episodes; thick bar: 95% CI from a bootstrap of whole seeds;\nthin line under it: "
              "the 95% t-interval over seeds (with few seeds the bootstrap's is too narrow)",
              ha="center", fontsize=8.5, color="0.25")
     fig.tight_layout(rect=(0, 0.07, 1, 1))  # tight_layout leaves room for the suptitle
