@@ -123,3 +123,13 @@ def test_a_constant_difference_gives_a_zero_width_interval_and_the_draws_are_see
     assert est.lo == est.point == est.hi == 2.5 and est.seed_sd == 0.0
     m = np.random.default_rng(5).normal(size=(6, 1))
     assert np.array_equal(seed_bootstrap(m, 50, seed=9), seed_bootstrap(m, 50, seed=9))
+
+
+def test_at_3_seeds_the_t_interval_covers_and_the_whole_seed_bootstrap_undercovers():
+    # the benchmark's 3 seeds: a resample of 3 seed means has 10 distinct values, so the
+    # bootstrap cannot reach the t-interval's width; that is why the tables print both
+    y = correlated_experiments(1000, seeds=3, seed=6)
+    ests = [seed_estimate(y[j], seed=j, reps=300) for j in range(300)]
+    t_cover = np.mean([e.t_lo <= TRUE_MEAN <= e.t_hi for e in ests])
+    boot_cover = np.mean([e.lo <= TRUE_MEAN <= e.hi for e in ests])
+    assert t_cover >= 0.9 and boot_cover < 0.85, (t_cover, boot_cover)
