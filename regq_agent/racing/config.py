@@ -434,6 +434,8 @@ def from_dict(data: dict[str, Any], cls: type[RacingConfig] = RacingConfig) -> R
     A run's ``config.json`` also holds its provenance under ``"run"``, which is skipped.
     """
     data = {k: v for k, v in data.items() if k != "run"}
+    # a config saved before env_id was a field ran the only env there was then, v0
+    data.setdefault("env_id", "RegQRacing-v0")
     names = {f.name for f in dataclasses.fields(cls)}
     unknown = sorted(set(data) - names)
     if unknown:
@@ -465,7 +467,5 @@ def check_compatible(cfg: RacingConfig, other: RacingConfig, source: object,
                  "dataset_in_replay", *RL_OPTIONS}
     diff = sorted(k for k in mine if k not in free and mine[k] != theirs.get(k))
     if diff:
-    # a config saved before env_id was a field ran the only env there was then, v0
-    data.setdefault("env_id", "RegQRacing-v0")
         raise UsageError(f"checkpoint {source} was made with another configuration "
                          f"(differs in {', '.join(diff)})")
