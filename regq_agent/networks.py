@@ -96,6 +96,10 @@ class Actor(nn.Module):
         feature_dim: ``F``, width of one frame's features (1001).
         action_dim: ``d`` (Table I: FC3 = 1, steering).
         hidden: widths of FC1, FC2, ... (Table I: ``(2002, 2002)``).
+        siamese: read the previous frame's features beside the current ones (the paper's
+            pair); ``False``: ``f(x_t)`` alone, ``prev_feat`` is checked and ignored (the
+            state track, whose features carry their own history).
+        layer_norm: a ``LayerNorm`` after each hidden layer, before its ReLU (not in the paper).
 
     ``forward(feat (B, F), prev_feat (B, F)) -> (B, d)`` in ``(-1, 1)``.
     """
@@ -105,20 +109,24 @@ class Actor(nn.Module):
         feature_dim: int = 1001,
         action_dim: int = 1,
         hidden: Sequence[int] = PAPER_ACTOR_HIDDEN,
+        siamese: bool = True,
+        layer_norm: bool = False,
     ) -> None:
         super().__init__()
         _check_dims(feature_dim, action_dim)
         self.feature_dim = feature_dim
         self.action_dim = action_dim
+        self.siamese = siamese
         self.hidden = _check_widths(hidden)
-        self.net = _mlp(2 * feature_dim, self.hidden, action_dim)
+        self.net = _mlp((2 if siamese else 1) * feature_dim, self.hidden, action_dim, layer_norm)
 
     def forward(self, feat: Tensor, prev_feat: Tensor) -> Tensor:
         """Action ``(B, d)`` from current and previous frame features, each ``(B, F)``."""
         _check_input("feat", feat, self.feature_dim)
         _check_input("prev_feat", prev_feat, self.feature_dim, feat.shape[0])
+        x = torch.cat([feat, prev_feat], dim=1) if self.siamese else feat
         with compute(self, feat):
-            out = torch.tanh(self.net(torch.cat([feat, prev_feat], dim=1)))
+            out = torch.tanh(self.net(x))
         return out.float()
 
 
@@ -133,6 +141,9 @@ class Critic(nn.Module):
         action_dim: ``d``.
         hidden: widths of FC1, FC2, ... (Table I: ``(2005, 2005)``).
         layer_norm: a ``LayerNorm`` after each hidden layer, before its ReLU (not in the paper).
+        siamese: read the previous frame and action (the paper's); ``False``: ``[f(x_t),
+            c_t]`` alone, ``prev_feat`` and ``prev_action`` checked and ignored (the state
+            track, whose features carry their own history).
 
     ``forward(feat (B, F), prev_feat (B, F), action (B, d), prev_action (B, d)) -> (B,)``.
     """
@@ -143,13 +154,16 @@ class Critic(nn.Module):
         action_dim: int = 1,
         hidden: Sequence[int] = PAPER_CRITIC_HIDDEN,
         layer_norm: bool = False,
+        siamese: bool = True,
     ) -> None:
         super().__init__()
         _check_dims(feature_dim, action_dim)
         self.feature_dim = feature_dim
         self.action_dim = action_dim
+        self.siamese = siamese
         self.hidden = _check_widths(hidden)
-        self.net = _mlp(2 * feature_dim + 2 * action_dim, self.hidden, 1, layer_norm)
+        width = 2 * (feature_dim + action_dim) if siamese else feature_dim + action_dim
+        self.net = _mlp(width, self.hidden, 1, layer_norm)
 
     def forward(
         self, feat: Tensor, prev_feat: Tensor, action: Tensor, prev_action: Tensor
@@ -160,7 +174,8 @@ class Critic(nn.Module):
         _check_input("prev_feat", prev_feat, self.feature_dim, b)
         _check_input("action", action, self.action_dim, b)
         _check_input("prev_action", prev_action, self.action_dim, b)
-        x = torch.cat([feat, prev_feat, action, prev_action], dim=1)
+        x = (torch.cat([feat, prev_feat, action, prev_action], dim=1) if self.siamese
+             else torch.cat([feat, action], dim=1))
         with compute(self, feat):
             out = self.net(x).squeeze(1)
         return out.float()
@@ -173,7 +188,8 @@ class Critic(nn.Module):
         b = feat.shape[0]
         _check_input("prev_feat", prev_feat, self.feature_dim, b)
         _check_input("prev_action", prev_action, self.action_dim, b)
-        x = torch.cat([feat, prev_feat, torch.zeros_like(prev_action), prev_action], dim=1)
+        x = (torch.cat([feat, prev_feat, torch.zeros_like(prev_action), prev_action], dim=1)
+             if self.siamese else torch.cat([feat, torch.zeros_like(prev_action)], dim=1))
         with compute(self, feat):
             return self.net[0](x)
 
@@ -187,7 +203,7 @@ class Critic(nn.Module):
             raise ValueError(f"action must have shape (B, {self.action_dim}) or (K, B, "
                              f"{self.action_dim}) with B = {state.shape[0]}, got "
                              f"{tuple(action.shape)}")
-        col = 2 * self.feature_dim
+        col = (2 if self.siamese else 1) * self.feature_dim
         w_action = self.net[0].weight[:, col:col + self.action_dim]  # (H1, d)
         with compute(self, state):
             h = state + action.to(state.dtype) @ w_action.t().to(state.dtype)  # (..., B, H1)
@@ -367,8 +383,9 @@ class AdvantageCritic(nn.Module):
     Q-learning Methods Robust to Time Discretization", ICML 2019):
     ``Q(x, a) = V(x) + dt * A(x, a)``.
 
-    ``V`` reads the state (``[f(x_t), f(x_{t-1}), c_{t-1}]``), ``A`` is a :class:`Critic` on
-    the whole input. The paper normalises ``A(x, a) = Abar(x, a) - Abar(x, pi(x))``; that
+    ``V`` reads the state (``[f(x_t), f(x_{t-1}), c_{t-1}]``; ``f(x_t)`` alone when not
+    ``siamese``), ``A`` is a :class:`Critic` on the whole input. The paper normalises
+    ``A(x, a) = Abar(x, a) - Abar(x, pi(x))``; that
     needs the policy, so :meth:`forward` and :meth:`q_from_state` return the unnormalised
     ``V + dt * Abar`` (its action gradient ``dt dAbar/da`` is the normalised one's, which is
     what the actor climbs) and :meth:`value_and_advantage` the paper's form for the TD loss.
@@ -378,21 +395,24 @@ class AdvantageCritic(nn.Module):
 
     def __init__(self, feature_dim: int = 1001, action_dim: int = 1,
                  hidden: Sequence[int] = PAPER_CRITIC_HIDDEN, layer_norm: bool = False,
-                 dt: float = 0.05) -> None:
+                 dt: float = 0.05, siamese: bool = True) -> None:
         super().__init__()
         if not dt > 0:
             raise ValueError(f"dt must be > 0 seconds, got {dt}")
-        self.advantage = Critic(feature_dim, action_dim, hidden, layer_norm)
-        self.v = _mlp(2 * feature_dim + action_dim, self.advantage.hidden, 1, layer_norm)
+        self.advantage = Critic(feature_dim, action_dim, hidden, layer_norm, siamese)
+        self.v = _mlp(2 * feature_dim + action_dim if siamese else feature_dim,
+                      self.advantage.hidden, 1, layer_norm)
         self.feature_dim, self.action_dim, self.dt = feature_dim, action_dim, float(dt)
+        self.siamese = siamese
 
     def value(self, feat: Tensor, prev_feat: Tensor, prev_action: Tensor) -> Tensor:
         """``V(x)``, ``(B,)``."""
         _check_input("feat", feat, self.feature_dim)
         _check_input("prev_feat", prev_feat, self.feature_dim, feat.shape[0])
         _check_input("prev_action", prev_action, self.action_dim, feat.shape[0])
+        x = torch.cat([feat, prev_feat, prev_action], dim=1) if self.siamese else feat
         with compute(self, feat):
-            out = self.v(torch.cat([feat, prev_feat, prev_action], dim=1)).squeeze(1)
+            out = self.v(x).squeeze(1)
         return out.float()
 
     def forward(self, feat: Tensor, prev_feat: Tensor, action: Tensor,

@@ -154,7 +154,8 @@ def _main(argv: Sequence[str] | None = None) -> int:
     from regq_agent.racing.greedy import train
 
     cfg = config_from_args(args)
-    out = args.out or Path("runs") / f"{cfg.preset}-alpha{cfg.alpha:g}-seed{cfg.seed}"
+    track = "-state" if cfg.obs == "state" and not cfg.preset.startswith("state") else ""
+    out = args.out or Path("runs") / f"{cfg.preset}{track}-alpha{cfg.alpha:g}-seed{cfg.seed}"
     if args.resume and not out.is_dir():
         raise UsageError(f"--resume: no run folder {out}")
     if args.init_from is not None and not args.init_from.is_dir():

@@ -37,7 +37,7 @@ def test_paper_preset_is_table_one():
 
 
 def test_presets_named_and_recorded():
-    assert set(PRESETS) == {"paper", "cpu", "cpu_paper", "cpu_v1", "smoke"}
+    assert set(PRESETS) == {"paper", "cpu", "cpu_paper", "cpu_v1", "smoke", "state", "state_smoke"}
     for name, cfg in PRESETS.items():
         assert cfg.preset == name
     # cpu_paper keeps the paper's networks and constants, only counts are scaled

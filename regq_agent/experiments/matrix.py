@@ -117,9 +117,10 @@ SMALL_FILES = ("config.json", "metrics.csv", "summary.json", "diagnostics.csv", 
 METHOD_CHOICES = (PRETRAINED, *compare.CHOICES, SAC)
 
 
-def cell_dir(out: Path, reference: str, control: str) -> Path:
-    """``<out>/<reference>-<control>``: one reference's trials (or their small files)."""
-    return out / f"{reference}-{control}"
+def cell_dir(out: Path, reference: str, control: str, obs: str = "pixels") -> Path:
+    """``<out>/<reference>-<control>``: one reference's trials (or their small files);
+    ``<reference>-<control>-state`` on the state track, apart from the pixel trials."""
+    return out / f"{reference}-{control}{'' if obs == 'pixels' else '-' + obs}"
 
 
 def evaluate_trial(run: str, tracks: tuple[str, ...], episodes: int, seed: int,
@@ -323,12 +324,12 @@ def matrix(base: RacingConfig, references: Sequence[str], control: str,
     for reference in references:
         # eval_episodes=0: the matrix drives its own evaluation set, on every track
         cfg = base.replace(reference=reference, control=control, env_id=ENV_ID, eval_episodes=0)
-        cell = cell_dir(out, reference, control)
+        cell = cell_dir(out, reference, control, base.obs)
         cell.mkdir(parents=True, exist_ok=True)
         write_json(cell / "peers.json", {"methods": list(methods), "seeds": list(seeds),
                                          "tracks": list(tracks), "base": cfg.to_dict()})
         jobs += [(cfg.replace(seed=s), cell, m, all_tracks, episodes, eval_seed, eval_steps,
-                  cell_dir(results, reference, control)) for m in methods for s in seeds]
+                  cell_dir(results, reference, control, base.obs)) for m in methods for s in seeds]
     run_trials(run_matrix_trial, jobs, workers, ray_address,
                threads_per_trial=base.torch_threads, desc="matrix trials")
     return tables(results, reps)
@@ -435,6 +436,8 @@ def main(argv: list[str] | None = None) -> int:
                          skip=("preset", "seed", "method", "reference", "control", "env_id",
                                "eval_episodes"))
     args = parser.parse_args(argv)
+    if vars(args).get("obs") == "state" and args.results == Path("results/racing_benchmark"):
+        args.results = Path("results/racing_benchmark_state")  # the state track's own tables
     if args.eval_episodes < 1:
         raise UsageError(f"--eval-episodes must be >= 1, got {args.eval_episodes}")
     if (args.tables_only or args.status) and not args.results.is_dir():

@@ -30,7 +30,7 @@ from regq_agent.networks import Actor
 from regq_agent.precision import set_precision
 from regq_agent.racing.config import RacingConfig, from_dict, to_dict
 from regq_agent.racing.data import LockstepActor, ProposalChooser, make_env
-from regq_agent.racing.features import FeatureNet
+from regq_agent.racing.encoders import Encoder, feature_stream, make_actor, make_encoder
 from regq_agent.racing.updates import make_critic
 from regq_envs.racing.evaluation import EvalEpisode
 from regq_envs.rollout import EpisodeRecord, run_lockstep
@@ -55,7 +55,7 @@ class RunActor:
     """A trained actor of a run with its frozen feature net, ready to drive."""
 
     cfg: RacingConfig  #: the run's config
-    net: FeatureNet  #: frozen features of a frame
+    net: Encoder  #: frozen features of a frame (or the state track's encoder)
     actor: Actor  #: the siamese actor
     chooser: ProposalChooser | None  #: method ``ibrl``: the proposer rule it acts through
     stage: str  #: the checkpoint's stage, ``"pretrain"`` or ``"epochs"``
@@ -75,13 +75,12 @@ def load_actor(path: Path) -> RunActor:
     state = ck["state"]
     if state["stage"] not in ("pretrain", "epochs"):
         raise UsageError(f"{path} has no trained actor yet (stage {state['stage']!r})")
-    net = FeatureNet(cfg.action_dim, input_size=cfg.feature_input_size,
-                     feature_dim=cfg.feature_dim)
+    net = make_encoder(cfg)
     net.load_state_dict(ck["featnet"])
     net.freeze()
     acting = ck.get("acting_actor") or ck["actor"]
     d = cfg.action_dim
-    actor = Actor(cfg.feature_dim, d, cfg.actor_hidden)
+    actor = make_actor(cfg)
     actor.load_state_dict(acting)
     actor.eval()
     modules: list[torch.nn.Module] = [net, actor]
@@ -89,7 +88,7 @@ def load_actor(path: Path) -> RunActor:
     if ck.get("proposer") is not None:
         critic = make_critic(cfg, d)  # the run's own critic: one, or its recipe's ensemble
         critic.load_state_dict(ck["critic"])
-        proposer = Actor(cfg.feature_dim, d, cfg.actor_hidden)
+        proposer = make_actor(cfg)
         proposer.load_state_dict(ck["proposer"])
         for m in (critic, proposer):
             m.eval().requires_grad_(False)
@@ -103,7 +102,7 @@ def load_actor(path: Path) -> RunActor:
 
 
 def load_policy(run: Path, checkpoint: str = CHECKPOINT
-                ) -> tuple[RacingConfig, FeatureNet, Actor, str]:
+                ) -> tuple[RacingConfig, Encoder, Actor, str]:
     """The frozen feature net and actor of a run's checkpoint file (default its latest), and
     its stage."""
     a = load_actor(Path(run) / checkpoint)
@@ -137,21 +136,28 @@ def pretrained_checkpoint(run: Path, cfg: RacingConfig) -> Path | None:
 class SiameseActorPolicy:
     """A run's actor as a :mod:`regq_envs.rollout` policy: frozen features of the current and
     the previous frame (the current one again at an episode's start) -> the action ``(d,)``
-    (steering, or [steer, pedal])."""
+    (steering, or [steer, pedal]). ``net`` is driven as a feature stream (the state track's
+    history starts afresh at each ``reset``)."""
 
-    def __init__(self, net: FeatureNet, actor: Actor) -> None:
+    def __init__(self, net: Encoder, actor: Actor) -> None:
         self.net, self.actor = net, actor
+        self._stream = feature_stream(net)
         self._feat: torch.Tensor | None = None
+        self._action: np.ndarray | None = None
 
     def reset(self, seed: int) -> None:
-        self._feat = None
+        self._feat = self._action = None
 
     def __call__(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
-        feat = self.net.features(obs[None])
+        if self._feat is None or self._action is None:
+            feat = self._stream.begin(obs[None])
+        else:
+            feat = self._stream.advance(obs[None], self._action[None])
         prev = feat if self._feat is None else self._feat
         self._feat = feat
         with torch.no_grad():
-            return self.actor(feat, prev)[0].numpy()
+            self._action = self.actor(feat, prev)[0].numpy()
+        return self._action
 
 
 def _env_key(cfg: RacingConfig, steps: int, track: str | None) -> str:

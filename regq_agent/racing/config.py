@@ -38,6 +38,10 @@ BOUNDARY_MODES = ("corners", "per_dimension", "off")
 #: Names of the action dimensions under each control (column suffixes of the diagnostics).
 ACTION_NAMES = {"steer": ("steer",), "steer_pedals": ("steer", "pedal")}
 WEIGHT_FORMS = ("q_ref", "clamped", "constant")
+#: ``obs``: the paper's pixel frames, or the env's state vector (the state track).
+OBS = ("pixels", "state")
+#: Width of RegQRacing's ``obs_type="state"`` vector (tests/test_state_track.py checks it).
+STATE_DIM = 9
 CRITIC_FORMS = ("q", "advantage")
 
 
@@ -255,6 +259,20 @@ class RacingConfig:
     feature_dim: int = _f(1001, "width of the feature layer after the 1001 logits (paper: 1001)")
     actor_hidden: tuple[int, ...] = _f((2002, 2002), "actor FC1, FC2 sizes (Table I: 2002 2002)")
     critic_hidden: tuple[int, ...] = _f((2005, 2005), "critic FC1, FC2 sizes (Table I: 2005 2005)")
+    actor_layer_norm: bool = _f(False, "layer normalisation after each hidden layer of the "
+                                "actor (a deviation)")
+    # --- observation: the paper's frames, or the env's state vector (the state track) ----------
+    obs: str = _f(
+        "pixels", "what the agent reads: pixels (the paper's: InceptionV1 features of the frame "
+        "and the previous one) or state (the env's 9-number state vector, no feature network; "
+        "given on the command line it brings the state track's widths, presets.STATE_DEFAULTS)"
+    )
+    state_history: int = _f(
+        1, "obs state: the last k states the actor and critic read (1: the current one; 2: "
+        "the paper's pair, as states); an episode's first state stands in for those before it"
+    )
+    state_history_actions: bool = _f(False, "obs state: also the k actions before those "
+                                     "states (zeros before an episode)")
 
     def __post_init__(self) -> None:
         # tuples may arrive as lists (JSON, argparse)
@@ -275,15 +293,6 @@ class RacingConfig:
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool) or v < 1:
                 problems.append(f"{name} must be an int >= 1, got {v!r}")
-        for name in (
-            "finetune_epochs",
-            "pretrain_steps",
-            "n_gd_update_critic",
-            "n_gd_update_actor",
-        ):
-            v = getattr(self, name)
-            if not isinstance(v, int) or isinstance(v, bool) or v < 0:
-                problems.append(f"{name} must be an int >= 0, got {v!r}")
         positive = (
             "supervised_lr", "actor_lr", "critic_lr", "finetune_lr", "supervised_eps", "rho_eps",
             "reward_scale",
@@ -301,7 +310,8 @@ class RacingConfig:
             if not isinstance(v, int | float) or not 0 <= v <= 1:
                 problems.append(f"{name} must be in [0, 1], got {v!r}")
         for name in ("seed", "critic_warmup_steps", "actor_lr_warmup_steps", "explore_episodes",
-                     "eval_episodes"):
+                     "eval_episodes", "finetune_epochs", "pretrain_steps", "n_gd_update_critic",
+                     "n_gd_update_actor"):
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool) or v < 0:
                 problems.append(f"{name} must be an int >= 0, got {v!r}")
@@ -313,17 +323,13 @@ class RacingConfig:
         """The named choices, shares and non-negative weights that are out of range."""
         problems: list[str] = []
         for name, allowed in (("env_id", ENV_IDS), ("control", CONTROLS),
-                              ("reference", REFERENCES), ("boundary_mode", BOUNDARY_MODES)):
+                              ("reference", REFERENCES), ("boundary_mode", BOUNDARY_MODES),
+                              ("weight_form", WEIGHT_FORMS), ("rho_form", RHO_FORMS)):
             if getattr(self, name) not in allowed:
                 problems.append(f"{name} must be one of {', '.join(allowed)}, got "
                                 f"{getattr(self, name)!r}")
-        if self.rho_form not in RHO_FORMS:
-            problems.append(f"rho_form must be one of {RHO_FORMS}, got {self.rho_form!r}")
         if self.method not in METHODS:
             problems.append(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
-        if self.weight_form not in WEIGHT_FORMS:
-            problems.append(f"weight_form must be one of {WEIGHT_FORMS}, got "
-                            f"{self.weight_form!r}")
         if not isinstance(self.actor_dataset_share, int | float) or not (
                 0 <= self.actor_dataset_share < 1):
             problems.append(f"actor_dataset_share must be in [0, 1), got "
@@ -350,10 +356,33 @@ class RacingConfig:
                 problems.append(f"{name} must be one or more ints >= 1, got {v!r}")
         if self.device not in ("cpu", "cuda", "auto") and not self.device.startswith("cuda:"):
             problems.append(f"device must be 'cpu', 'cuda[:N]' or 'auto', got {self.device!r}")
+        problems += self._obs_problems()
         if self.precision not in PRECISIONS:
             problems.append(f"precision must be one of {', '.join(PRECISIONS)}, "
                             f"got {self.precision!r}")
         return problems
+
+    def _obs_problems(self) -> list[str]:
+        """The observation options out of range, or the state track with what it lacks."""
+        k = self.state_history
+        if self.obs not in OBS:
+            return [f"obs must be one of {', '.join(OBS)}, got {self.obs!r}"]
+        if isinstance(k, bool) or not isinstance(k, int) or k < 1:
+            return [f"state_history must be an int >= 1, got {k!r}"]
+        if self.obs == "pixels":
+            return ["state_history and state_history_actions need obs 'state'"] if (
+                k > 1 or self.state_history_actions) else []
+        return [f"obs 'state' has no {name} (it records its own dataset and has no backbone)"
+                for name in ("dataset_id", "backbone_weights") if getattr(self, name)]
+
+    @property
+    def feature_width(self) -> int:
+        """``F``, one step's features as the actor, critic and replay read them:
+        ``feature_dim`` (pixels) or ``k S`` (state, ``S`` = STATE_DIM), plus ``k d`` with
+        ``state_history_actions``."""
+        if self.obs == "pixels":
+            return self.feature_dim
+        return self.state_history * (STATE_DIM + self.action_dim * self.state_history_actions)
 
     @property
     def action_dim(self) -> int:

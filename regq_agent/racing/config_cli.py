@@ -4,7 +4,7 @@ Every :class:`~regq_agent.racing.config.RacingConfig` field is a ``--field-name`
 (:func:`regq_agent.cli.add_dataclass_arguments`) applied on top of a preset
 (:mod:`regq_agent.racing.presets`); a run saves its config as JSON (:func:`to_json`).
 
->>> from regq_agent.racing.presets import DEFAULT_PRESET, PRESETS
+>>> from regq_agent.racing.presets import DEFAULT_PRESET, PRESETS, STATE_DEFAULTS
 >>> cfg = parse_config(["--preset", "smoke", "--alpha", "0.5"])
 >>> cfg.preset, cfg.alpha, cfg.image_size == PRESETS["smoke"].image_size
 ('smoke', 0.5, True)
@@ -20,7 +20,7 @@ from collections.abc import Collection, Sequence
 
 from regq_agent.cli import Parser, add_dataclass_arguments, dataclass_from_args, invoked_as
 from regq_agent.racing.config import RacingConfig, from_dict, to_dict
-from regq_agent.racing.presets import DEFAULT_PRESET, PRESETS
+from regq_agent.racing.presets import DEFAULT_PRESET, PRESETS, STATE_DEFAULTS
 
 __all__ = ["add_config_arguments", "build_parser", "config_from_args", "from_json",
            "parse_config", "to_json"]
@@ -70,7 +70,8 @@ def build_parser(
         default=DEFAULT_PRESET,
         help=f"starting values: {DEFAULT_PRESET} (the default: the main job on "
              "RegQRacing-v1), cpu and cpu_paper (the v0 results' presets), paper (Table I, "
-             "GPU), smoke (a first look, < 3 min); see regq_agent.racing.presets",
+             "GPU), smoke (a first look, < 3 min), state and state_smoke (the state track: "
+             "the env's state vector, small MLPs); see regq_agent.racing.presets",
     )
     group = parser.add_argument_group("config fields (override the preset)")
     add_config_arguments(group, cls)
@@ -80,11 +81,16 @@ def build_parser(
 def config_from_args(args: argparse.Namespace, base: RacingConfig | None = None) -> RacingConfig:
     """``base`` (default: the preset named by ``args.preset``) with the given field options.
 
-    The result's ``preset`` field names the preset it started from. A refused value raises
+    The result's ``preset`` field names the preset it started from. ``--obs state`` on a pixel
+    base also brings the state track's own defaults (:data:`~regq_agent.racing.presets.
+    STATE_DEFAULTS`) for the fields not given. A refused value raises
     :class:`regq_agent.cli.UsageError`.
     """
     if base is None:
         base = PRESETS[getattr(args, "preset", DEFAULT_PRESET)]
+    given = vars(args)
+    if given.get("obs") == "state" and base.obs != "state":
+        base = base.replace(**{k: v for k, v in STATE_DEFAULTS.items() if k not in given})
     return dataclass_from_args(args, base, skip=("preset",))
 
 

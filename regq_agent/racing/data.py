@@ -21,7 +21,7 @@ import regq_agent.racing.diagnostics as diag
 from regq_agent.networks import Actor, Critic
 from regq_agent.peers import ibrl_select
 from regq_agent.racing.config import ACTION_NAMES, RacingConfig
-from regq_agent.racing.features import FeatureNet
+from regq_agent.racing.encoders import Encoder, feature_dtype, feature_stream
 from regq_agent.racing.replay import FeatureReplayBuffer
 from regq_agent.racing.results import EpisodeResult
 from regq_envs.atomic import atomic_write
@@ -96,7 +96,8 @@ def collect_dataset(cfg: RacingConfig) -> dict[str, NDArray[Any]]:
     the steering's (:func:`action_noise`).
 
     Returns:
-        ``frames`` (N, H, W, 3) uint8, ``labels`` (N, d) float32 (the bot's action in each
+        ``frames`` (N, H, W, 3) uint8 (on the state track the state vectors, (N, S)
+        float32), ``labels (N, d) float32 (the bot's action in each
         frame), ``actions`` (N, d) float32 (the executed action: label + noise, clipped),
         ``rewards`` (N,) float32 (the reward of that step), ``is_first`` (N,) bool.
     """
@@ -105,7 +106,7 @@ def collect_dataset(cfg: RacingConfig) -> dict[str, NDArray[Any]]:
     env = make_env(cfg, steps=cfg.dataset_episode_steps)
     rng = np.random.default_rng(cfg.seed + 7)
     n = cfg.dataset_size
-    frames = np.empty((n, *env.observation_space.shape), dtype=np.uint8)
+    frames = np.empty((n, *env.observation_space.shape), dtype=env.observation_space.dtype)
     labels = np.empty((n, *env.action_space.shape), dtype=np.float32)
     actions = np.empty_like(labels)
     rewards = np.empty(n, dtype=np.float32)
@@ -138,7 +139,8 @@ def collect_dataset(cfg: RacingConfig) -> dict[str, NDArray[Any]]:
 
 def run_env_kwargs(cfg: RacingConfig) -> dict[str, Any]:
     """The ``gym.make(cfg.env_id, ...)`` keyword arguments of a run's env (episode length
-    aside); ``control`` and ``reference`` only where they are not the env's defaults."""
+    aside); ``control``, ``reference`` and ``obs_type`` only where they are not the env's
+    defaults."""
     kwargs: dict[str, Any] = {"track": cfg.track, "obs_size": cfg.image_size,
                               "steer_range": cfg.steer_range,
                               "bot_steer_limit": cfg.bot_steer_limit}
@@ -146,6 +148,8 @@ def run_env_kwargs(cfg: RacingConfig) -> dict[str, Any]:
         kwargs["control"] = cfg.control
     if cfg.reference != "bot":
         kwargs["reference"] = cfg.reference
+    if cfg.obs != "pixels":
+        kwargs["obs_type"] = cfg.obs
     return kwargs
 
 
@@ -285,7 +289,9 @@ class ProposalChooser:
 class LockstepActor:
     """The siamese actor as a batch policy over N lockstep envs, recording what it sees.
 
-    After the episodes: ``feats`` ``(steps + 1, N, F)`` float16 (every frame's features),
+    ``net`` is the run's encoder (:mod:`regq_agent.racing.encoders`), driven as a feature
+    stream. After the episodes: ``feats`` ``(steps + 1, N, F)`` (every step's features, in
+    the encoder's storage dtype: float16 for frames, float32 for states),
     ``actions`` and ``ref_actions`` ``(steps, N, d)``, ``rewards`` ``(steps, N)``. ``noise``
     ``(steps, N, d)`` is added to the actor's action (clipped to [-1, 1]) where non-zero;
     ``pre_noise`` (same shape, or ``None``) is added to the actor's own proposal before IBRL's
@@ -293,10 +299,11 @@ class LockstepActor:
     ... and its action is held in between (the frames are still recorded every step).
     """
 
-    def __init__(self, net: FeatureNet, actor: Actor, steps: int, noise: NDArray[np.float32],
+    def __init__(self, net: Encoder, actor: Actor, steps: int, noise: NDArray[np.float32],
                  chooser: ProposalChooser | None = None, repeat: int = 1,
                  pre_noise: NDArray[np.float32] | None = None) -> None:
         self.net, self.actor, self.noise, self.chooser = net, actor, noise, chooser
+        self.stream = feature_stream(net)
         self.repeat, self.pre_noise = repeat, pre_noise
         n, d = noise.shape[1], noise.shape[2]
         self.noisy = bool(np.any(noise))
@@ -310,9 +317,9 @@ class LockstepActor:
     def __call__(self, obs: NDArray[np.uint8], infos: list[dict[str, Any]]) -> NDArray[np.float32]:
         t = self.t
         if t == 0:  # the first frame: previous frame = current frame
-            self._feat = self._prev = self.net.features(obs)
+            self._feat = self._prev = self.stream.begin(obs)
             self.feats = torch.empty((len(self.actions) + 1, *self._feat.shape),
-                                     dtype=torch.float16)
+                                     dtype=feature_dtype(self.net))
             self.feats[0] = self._feat.cpu()
         self.ref_actions[t] = np.stack([i["reference_action"] for i in infos])
         if t % self.repeat:  # between decisions the action is held
@@ -330,17 +337,17 @@ class LockstepActor:
         self.actions[t] = a
         return a
 
-    def on_step(self, t: int, _actions: NDArray[Any], obs: NDArray[np.uint8],
+    def on_step(self, t: int, actions: NDArray[Any], obs: NDArray[np.uint8],
                 rewards: NDArray[np.float32], _infos: list[dict[str, Any]]) -> None:
         """:func:`run_lockstep`'s hook: the new frames' features become the current ones."""
         self.rewards[t] = rewards
-        self._prev, self._feat = self._feat, self.net.features(obs)
+        self._prev, self._feat = self._feat, self.stream.advance(obs, actions)
         self.feats[t + 1] = self._feat.cpu()
         self.t = t + 1
 
 
 def run_test_episodes(
-    cfg: RacingConfig, envs: list[gym.Env], net: FeatureNet, actor: Actor,
+    cfg: RacingConfig, envs: list[gym.Env], net: Encoder, actor: Actor,
     buffer: FeatureReplayBuffer | None, epoch: int, chooser: ProposalChooser | None = None,
 ) -> TestRound:
     """The epoch's episodes in lockstep; each is stored in the buffer as it ends.
@@ -394,8 +401,9 @@ def run_test_episodes(
 class LabelledDataset:
     """The supervised dataset as the RL stage reads it: frozen features and the bot's labels.
 
-    ``feat`` ``(N, F)`` float16, ``prev`` ``(N,)`` index of each row's previous frame,
-    ``labels`` ``(N, d)`` (the bot's action), ``actions`` ``(N, d)`` (the executed action).
+    ``feat`` ``(N, F)`` (float16 for frames, float32 for states), ``prev`` ``(N,)`` index of
+    each row's previous frame, ``labels`` ``(N, d)`` (the bot's action), ``actions``
+    ``(N, d)`` (the executed action).
     """
 
     feat: Tensor
@@ -404,9 +412,11 @@ class LabelledDataset:
     actions: Tensor
 
     @classmethod
-    def build(cls, feats: Tensor, data: dict[str, NDArray[Any]]) -> LabelledDataset:
-        """From :func:`collect_dataset`'s output and the frames' frozen features."""
-        return cls(feats.to(torch.float16).cpu(),
+    def build(cls, feats: Tensor, data: dict[str, NDArray[Any]],
+              dtype: torch.dtype = torch.float16) -> LabelledDataset:
+        """From :func:`collect_dataset`'s output and the frames' frozen features, stored as
+        ``dtype``."""
+        return cls(feats.to(dtype).cpu(),
                    torch.from_numpy(previous_index(data["is_first"])),
                    torch.from_numpy(data["labels"]), torch.from_numpy(data["actions"]))
 

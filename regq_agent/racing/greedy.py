@@ -6,7 +6,7 @@ the last finished one:
 1. ``baseline``  the bot drives N_TESTING_EPISODES test episodes (Table II);
 2. ``dataset``   the bot drives and its frames + reference actions are recorded;
 3. ``features``  InceptionV1 (+ feature layer + control head) is fine-tuned on single frames with
-                 loss (7), then frozen;
+                 loss (7), then frozen (the state track has no feature network: skipped);
 4. ``pretrain``  the siamese actor is pretrained on the dataset's features with loss (7), momentum
                  SGD and an exponential moving average of its parameters (soft update 0.1);
 5. epochs        each epoch, greedily and in this order: N_TESTING_EPISODES deterministic test
@@ -60,8 +60,8 @@ from regq_agent.racing.data import (
     save_dataset,
     steering_noise,
 )
+from regq_agent.racing.encoders import encode_dataset, feature_dtype, make_actor, make_encoder
 from regq_agent.racing.evaluate import EVALUATION_FILE, evaluate_run
-from regq_agent.racing.features import FeatureNet
 from regq_agent.racing.replay import FeatureReplayBuffer
 from regq_agent.racing.results import (
     EpisodeResult,
@@ -72,7 +72,6 @@ from regq_agent.racing.results import (
 )
 from regq_agent.racing.supervised import (
     DATASET_FEATURES,
-    compute_features,
     dataset_features,
     finetune_features,
     pretrain_actor,
@@ -169,17 +168,16 @@ class Run:
         device = resolve_device(cfg.device)
         # construction order fixes the initial weights for a seed: feature net, actor, critic
         d = cfg.action_dim  # 1: steering (the paper); 2: [steer, pedal]
-        self.net = FeatureNet(d, input_size=cfg.feature_input_size,
-                              feature_dim=cfg.feature_dim).to(device)
-        self.actor = Actor(cfg.feature_dim, d, cfg.actor_hidden).to(device)
+        self.net = make_encoder(cfg).to(device)  # FeatureNet, or the state track's encoder
+        self.actor = make_actor(cfg).to(device)
         self.critic = make_critic(cfg, d).to(device)
         self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=cfg.critic_lr,
                                            fused=True)
         self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.actor_lr, fused=True)
         for module in (self.net, self.actor, self.critic):
             set_precision(module, cfg.precision)
-        self.buffer = FeatureReplayBuffer(cfg.replay_capacity, cfg.feature_dim, d,
-                                          device=device)
+        self.buffer = FeatureReplayBuffer(cfg.replay_capacity, cfg.feature_width, d,
+                                          feature_dtype(self.net), device=device)
         self.gen = torch.Generator().manual_seed(cfg.seed)
         self.state = RunState()
         self.acting = self.actor
@@ -393,19 +391,21 @@ def stage_supervised(run: Run) -> LabelledDataset | None:
         run.timed("dataset", t0)
         if not st.done("dataset"):
             run.checkpoint("dataset")
-    # ---- 3. feature fine-tuning, then the backbone is frozen
+    # ---- 3. feature fine-tuning, then the backbone is frozen (the state track has none)
     if not st.done("features"):
         t0 = time.perf_counter()
         if cfg.backbone_weights:
             run.net.load_backbone_weights(cfg.backbone_weights)
-        st.stage_info["features"] = finetune_features(cfg, run.net, data, run.gen)
+        st.stage_info["features"] = (
+            finetune_features(cfg, run.net, data, run.gen) if cfg.obs == "pixels"
+            else {"skipped": "obs state: no feature network"})
         run.net.freeze()
         run.timed("features", t0)
         run.checkpoint("features")
     # ---- 4. supervised actor pretraining on frozen features
     t0 = time.perf_counter()
-    feats = compute_features(run.net, data["frames"])
-    dataset = LabelledDataset.build(feats, data)
+    feats = encode_dataset(run.net, data)
+    dataset = LabelledDataset.build(feats, data, feature_dtype(run.net))
     save_dataset(dataset, out / DATASET_FEATURES)
     st.stage_info["pretrain"] = pretrain_actor(cfg, run.actor, feats, data, run.gen)
     run.timed("pretrain", t0)
@@ -422,8 +422,8 @@ def stage_dataset_in_replay(run: Run) -> None:
     # collected again (deterministic, seconds): the dataset file may belong to another run
     # folder (--init-from) or predate the recorded actions and rewards
     data = collect_dataset(run.cfg)
-    run.state.dataset_in_replay = add_dataset_to_replay(
-        run.buffer, compute_features(run.net, data["frames"]), data)
+    run.state.dataset_in_replay = add_dataset_to_replay(run.buffer,
+                                                        encode_dataset(run.net, data), data)
     run.timed("dataset_in_replay", t0)
     run.checkpoint(run.state.stage)
 

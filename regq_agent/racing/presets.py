@@ -25,6 +25,10 @@ Presets:
   ``evaluation.json``). See ``_CPU_V1`` for why 3 epochs.
 * ``smoke``: a first look / CI run, under 3 minutes: small images, short episodes, tiny widths,
   on ``RegQRacing-v1``, with a 2-episode evaluation set.
+* ``state``: the state track (``obs="state"``): ``cpu_v1``'s method, sizes and evaluation set
+  on the env's state vector, with :data:`STATE_DEFAULTS` (the state track's own widths).
+  ``--obs state`` on a pixel preset brings those widths too (where no width flag is given).
+* ``state_smoke``: ``smoke`` on the state track.
 
 ``paper``, ``cpu_paper`` and ``cpu`` run ``RegQRacing-v0``, the paper's task and the env of
 the results they made; ``--env-id RegQRacing-v1`` moves any of them to the benchmark's env.
@@ -38,7 +42,7 @@ from __future__ import annotations
 
 from regq_agent.racing.config import RacingConfig
 
-__all__ = ["DEFAULT_PRESET", "PRESETS"]
+__all__ = ["DEFAULT_PRESET", "PRESETS", "STATE_DEFAULTS"]
 
 
 # Table I exactly; the rest as stated in the paper or marked "not in the paper" in the help.
@@ -121,8 +125,23 @@ _SMOKE = RacingConfig(
     critic_hidden=(64, 64),
 )
 
+#: The state track's own defaults, applied wherever ``obs`` becomes ``"state"`` (the ``state``
+#: presets, and ``--obs state`` on a pixel preset for the fields not typed): small MLPs, two
+#: hidden layers of 256 for the actor and the critic (a common width for 9-17-d states in
+#: TD3 and SAC; a first choice whose cost and worth are measured in results/, not assumed),
+#: and no feature fine-tuning (there is no feature network). The current state alone is the
+#: input (``state_history`` 1): a history is an option to be measured.
+STATE_DEFAULTS: dict[str, object] = {"actor_hidden": (256, 256), "critic_hidden": (256, 256),
+                                     "finetune_epochs": 0}
+
+# The state track: the main job's method on the env's state vector.
+_STATE = _CPU_V1.replace(preset="state", obs="state", **STATE_DEFAULTS)
+# A first look at the state track: smoke's sizes (its 64 x 64 widths kept: it is a smoke).
+_STATE_SMOKE = _SMOKE.replace(preset="state_smoke", obs="state", finetune_epochs=0)
+
 #: Named presets.
 PRESETS: dict[str, RacingConfig] = {"paper": _PAPER, "cpu": _CPU, "cpu_paper": _CPU_PAPER,
-                                    "cpu_v1": _CPU_V1, "smoke": _SMOKE}
+                                    "cpu_v1": _CPU_V1, "smoke": _SMOKE, "state": _STATE,
+                                    "state_smoke": _STATE_SMOKE}
 #: The preset of ``python -m regq_agent.run`` (the main job) and of ``racing --help``.
 DEFAULT_PRESET = "cpu_v1"

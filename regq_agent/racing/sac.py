@@ -1,13 +1,19 @@
-"""Pure RL from pixels with a standard library: Stable-Baselines3 SAC (CnnPolicy) on RegQRacing-v0.
+"""Pure RL with a standard library: Stable-Baselines3 SAC on RegQRacing, from pixels or state.
 
     python -m regq_agent.run sac --samples 75000 --eval-every 15000 --seed 0 --out runs/sac
+    python -m regq_agent.run sac --obs state --out runs/sac_state     # the env's state vector
+
+On pixels SAC uses SB3's ``CnnPolicy``; on the state track (``--obs state``, or a matrix
+config with ``obs="state"``) its ``MlpPolicy`` (SB3's default 256 x 256 networks) on the
+env's 9-number state vector; :func:`train_sac` picks by the env's observation space.
 
 The env is used exactly as ``gym.make("RegQRacing-v0")`` gives it (the reuse promise): SAC learns
-steering from 96x96 pixels and the reward alone; ``info["reference_action"]`` is ignored. Every
-``eval_every`` environment samples the deterministic policy drives ``eval_episodes`` test
-episodes of the racing protocol (3000 steps), and ``eval.csv`` gets one row per episode
-(samples, episode, seed, total_reward, pct_of_bot). Model and replay buffer are saved after every
-chunk (atomically), so ``--resume`` continues a killed run.
+steering from 96x96 pixels (or the state vector) and the reward alone;
+``info["reference_action"]`` is ignored. Every ``eval_every`` environment samples the
+deterministic policy drives ``eval_episodes`` test episodes of the racing protocol (3000
+steps), and ``eval.csv`` gets one row per episode (samples, episode, seed, total_reward,
+pct_of_bot). Model and replay buffer are saved after every chunk (atomically), so ``--resume``
+continues a killed run.
 
 Update budget. SB3's SAC defaults (one gradient step of batch 256 per env sample) cost 0.47 s per
 sample with ``CnnPolicy`` on 96x96x3 frames (``python benchmarks/bench_sac_update.py``: one torch
@@ -77,7 +83,8 @@ def evaluate_policy(model: Any, env: gym.Env, episodes: int, seed: int) -> list[
 def train_sac(make: Callable[[], gym.Env], out: Path, settings: SacSettings,
               config: dict[str, Any], resume: bool = False,
               make_bot: Callable[[], gym.Env] | None = None) -> dict[str, Any]:
-    """SB3 SAC (``CnnPolicy``) on envs of ``make`` into ``out``, resumable; returns the summary.
+    """SB3 SAC (``CnnPolicy`` on image observations, else ``MlpPolicy``) on envs of ``make``
+    into ``out``, resumable; returns the summary.
     ``pct_of_bot`` is against the reference of ``make_bot``'s env (default ``make``'s) on
     ``eval_episodes`` episodes (reset seeds 10000 + k): give it the default bot's env where
     ``make``'s reference is another.
@@ -110,7 +117,8 @@ def train_sac(make: Callable[[], gym.Env], out: Path, settings: SacSettings,
             if buffer_file.exists():
                 model.load_replay_buffer(buffer_file)
         else:
-            model = SAC("CnnPolicy", env, buffer_size=settings.buffer_size, seed=settings.seed,
+            policy = "CnnPolicy" if len(env.observation_space.shape or ()) == 3 else "MlpPolicy"
+            model = SAC(policy, env, buffer_size=settings.buffer_size, seed=settings.seed,
                         learning_starts=settings.learning_starts,
                         batch_size=settings.batch_size, train_freq=settings.train_freq,
                         gradient_steps=settings.gradient_steps, optimize_memory_usage=True,
@@ -155,7 +163,8 @@ def train_sac(make: Callable[[], gym.Env], out: Path, settings: SacSettings,
 
 class SB3BatchPolicy:
     """An SB3 model as a :func:`regq_envs.rollout.run_lockstep` batch policy: observations
-    ``(N, H, W, 3)`` uint8 -> its deterministic actions ``(N, d)`` float32."""
+    ``(N, H, W, 3)`` uint8 (or states ``(N, S)``) -> its deterministic actions ``(N, d)``
+    float32."""
 
     def __init__(self, model: Any) -> None:
         self.model = model
@@ -211,7 +220,8 @@ def evaluate_sac(run: Path, cfg: Any, episodes: int, seed: int, steps: int | Non
             pool.close()
     result = evaluation_record(
         cfg, records, eval_set, steps, track, threads, reps or BOOTSTRAP_REPS, 0,
-        ["SB3 SAC from pixels and the reward alone: no pretrained actor"], run=str(run),
+        [f"SB3 SAC from {getattr(cfg, 'obs', 'pixels')} and the reward alone: no pretrained "
+         "actor"], run=str(run),
         method="sac", stage="sac", epoch=cfg.epochs, samples=int(model.num_timesteps),
         pretrained_from=None, actor_sha256=None, pretrained_sha256=None, wall_s=wall_s)
     write_json(run / out_name, result)
@@ -238,6 +248,9 @@ def main(argv: list[str] | None = None) -> int:
                         help="gradient steps per training phase (SB3's default: 1)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--track", default="default")
+    parser.add_argument("--obs", default="pixels", choices=("pixels", "state"),
+                        help="what SAC observes: 96x96 frames (CnnPolicy) or the env's state "
+                             "vector (MlpPolicy)")
     parser.add_argument("--threads", type=int, default=defaults.threads, help="torch threads")
     parser.add_argument("--out", type=Path, default=Path("runs/sac"))
     parser.add_argument("--resume", action="store_true")
@@ -257,7 +270,8 @@ def main(argv: list[str] | None = None) -> int:
         gradient_steps=args.gradient_steps, seed=args.seed, threads=args.threads)
 
     def make() -> gym.Env:
-        return gym.make("RegQRacing-v0", track=args.track, max_episode_steps=args.episode_steps)
+        return gym.make("RegQRacing-v0", track=args.track, max_episode_steps=args.episode_steps,
+                        **({"obs_type": "state"} if args.obs == "state" else {}))
 
     train_sac(make, args.out, settings, vars(args), resume=args.resume)
     return 0

@@ -23,6 +23,7 @@ from regq_agent.racing.data import (
     previous_index,
     save_dataset,
 )
+from regq_agent.racing.encoders import Encoder, encode_dataset, feature_dtype
 from regq_agent.racing.features import FeatureNet
 
 #: The run folder's cache of the supervised dataset's frozen features, for the RL stage.
@@ -115,14 +116,15 @@ def pretrain_actor(
 # ----------------------------------------------------------------------------------------------
 
 
-def dataset_features(cfg: RacingConfig, net: FeatureNet, out: Path,
+def dataset_features(cfg: RacingConfig, net: Encoder, out: Path,
                       init_from: Path | None) -> LabelledDataset:
     """The supervised dataset's frozen features: from this run's or ``init_from``'s cache file,
-    else recorded again (deterministic) and passed through the frozen network."""
+    else recorded again (deterministic) and passed through the frozen network (or the state
+    track's encoder)."""
     for folder in (out, init_from):
         if folder is not None and (Path(folder) / DATASET_FEATURES).exists():
             return LabelledDataset(**torch.load(Path(folder) / DATASET_FEATURES))
     data = collect_dataset(cfg)
-    dataset = LabelledDataset.build(compute_features(net, data["frames"]), data)
+    dataset = LabelledDataset.build(encode_dataset(net, data), data, feature_dtype(net))
     save_dataset(dataset, out / DATASET_FEATURES)
     return dataset

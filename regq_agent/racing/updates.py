@@ -66,12 +66,14 @@ def paper_critic(cfg: RacingConfig) -> bool:
 
 def make_critic(cfg: RacingConfig, action_dim: int) -> AnyCritic:
     """The run's critic: the paper's :class:`Critic`, an :class:`AdvantageCritic`
-    (``critic_form``) or a :class:`CriticEnsemble` of the recipe's size."""
+    (``critic_form``) or a :class:`CriticEnsemble` of the recipe's size; siamese on pixels,
+    on one feature vector on the state track."""
     rec = cfg.recipe()
+    width, siamese = cfg.feature_width, cfg.obs == "pixels"  # the state track: one vector
     if cfg.critic_form == "advantage":
-        return AdvantageCritic(cfg.feature_dim, action_dim, cfg.critic_hidden,
-                               cfg.critic_layer_norm, dt=cfg.action_repeat * CONTROL_DT_S)
-    members = [Critic(cfg.feature_dim, action_dim, cfg.critic_hidden, cfg.critic_layer_norm)
+        return AdvantageCritic(width, action_dim, cfg.critic_hidden, cfg.critic_layer_norm,
+                               dt=cfg.action_repeat * CONTROL_DT_S, siamese=siamese)
+    members = [Critic(width, action_dim, cfg.critic_hidden, cfg.critic_layer_norm, siamese)
                for _ in range(rec.ensemble)]
     return members[0] if rec.ensemble == 1 else CriticEnsemble(members, rec.actor_q)
 
