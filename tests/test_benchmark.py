@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -196,3 +197,27 @@ def test_the_remade_starts_file_is_read_and_a_foreign_one_refused(tmp_path):
     path.write_text(json.dumps({"remade_starts": {"b": "short"}}))
     with pytest.raises(UsageError, match="64-hex-digit"):
         load_remade_starts(path)
+
+
+RESULTS = Path(__file__).resolve().parents[1] / "results" / "racing_benchmark"
+
+
+def test_the_committed_pixel_trials_from_re_made_starts_are_marked_and_left_unpaired():
+    from regq_agent.experiments.benchmark import REMADE_STARTS_FILE, load_remade_starts
+
+    evals = read_evaluations([RESULTS])
+    with pytest.raises(UsageError, match=r"its start [0-9a-f]{64} is not seed \d's committed "
+                                         r"start [0-9a-f]{64}"):
+        benchmark_rows(evals, reps=1)  # without the list of re-made starts: refused
+    remade = load_remade_starts(RESULTS / REMADE_STARTS_FILE)
+    rows = benchmark_rows(evals, reps=1, remade=remade)
+    marked = {(r["reference"], r["seed"], r["method"]) for r in rows
+              if r["start_matches"].startswith("no")}
+    # the novice-row trials, seeds 0-2
+    assert {("novice", s, m) for s in (0, 1, 2) for m in ("td3bc", "qfilter", "ibrl")} <= marked
+    for r in rows:
+        if r["method"] in ("sac", "pretrained") or r["reference"] == "bot":
+            continue
+        if r["method"] != "dagger":  # paired with DAgger exactly where their starts match
+            assert (r["gain_vs_dagger"] is None) == (r["start_matches"] != "yes"), r
+        assert r["gain_vs_pretrained"] is not None  # over its own start: always kept

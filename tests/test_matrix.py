@@ -6,6 +6,7 @@ import shutil
 
 import pytest
 
+from regq_agent.cli import UsageError
 from regq_agent.experiments import matrix as mx
 from regq_agent.experiments import matrix_curves as mc
 from regq_agent.racing import evaluate
@@ -57,15 +58,27 @@ def test_a_tiny_matrix_runs_evaluates_copies_and_tabulates_then_skips_what_is_do
                           results, tracks=(), episodes=2, eval_steps=15, reps=50)
         assert [r["pct_bot"] for r in again] == [r["pct_bot"] for r in rows]
         # nor on a new machine: the committed small files are enough, with no run folders
+        saved = tmp_path / "saved_start"
+        shutil.copytree(out / "novice-steer_pedals" / "seed0" / "pretrained", saved)
         shutil.rmtree(out)
         mx.matrix(base, ["novice"], "steer_pedals", ["dagger", "regq"], [0], out, results,
                   tracks=(), episodes=2, eval_steps=15, reps=50)
         assert not (out / "novice-steer_pedals" / "seed0" / "pretrained").exists()
 
-    # one trial lost: the seed's pretraining is made again, bit for bit, so its committed
-    # evaluation is reused (the pretrained actor is not driven again), and only regq trains
+    # one trial lost on a new machine: the seed's start is committed but its checkpoint is
+    # not here, and the runner does not make it again
     before = (cell / "pretrained" / "evaluation_default.json").read_text()
+    start = json.loads(before)["actor_sha256"]
+    assert json.loads((cell / "pretrained" / "start.json").read_text())["sha256"] == start
     shutil.rmtree(cell / "peer_regq")
+    with monkeypatch.context() as m:
+        m.setattr("regq_agent.racing.greedy.train", refuse)
+        with pytest.raises(UsageError, match=f"start {start} exists, but its checkpoint"):
+            mx.matrix(base, ["novice"], "steer_pedals", ["regq"], [0], out, results,
+                      tracks=(), episodes=2, eval_steps=15, reps=50)
+
+    # with the start's folder restored the trial runs from it, and only regq trains and drives
+    shutil.copytree(saved, out / "novice-steer_pedals" / "seed0" / "pretrained")
     driven: list[str | None] = []
     real = evaluate.evaluate_run
 
@@ -79,25 +92,36 @@ def test_a_tiny_matrix_runs_evaluates_copies_and_tabulates_then_skips_what_is_do
     assert driven == ["regq"]
     assert (cell / "pretrained" / "evaluation_default.json").read_text() == before
     new = json.loads((cell / "peer_regq" / "evaluation_default.json").read_text())
-    assert new["pretrained_sha256"] == json.loads(before)["actor_sha256"]
+    assert new["pretrained_sha256"] == start
     assert [r["pct_bot"] for r in third] == [r["pct_bot"] for r in rows]
 
-    # a new machine of another CPU kind (stood in for by a committed fingerprint that the
-    # re-made weights do not have): the pretrained actor is driven again for the new trial's
-    # pairing, and the committed rows, the ones DAgger was paired with, stay as they are
+    # a checkpoint of another actor than the committed start is refused, naming both
     committed = json.loads(before)
     committed["actor_sha256"] = "f" * 64
     (cell / "pretrained" / "evaluation_default.json").write_text(json.dumps(committed))
-    kept = (cell / "pretrained" / "evaluation_default.json").read_text()
-    shutil.rmtree(out)
+    (cell / "pretrained" / "start.json").unlink()
     shutil.rmtree(cell / "peer_regq")
-    driven.clear()
-    mx.matrix(base, ["novice"], "steer_pedals", ["dagger", "regq"], [0], out, results,
-              tracks=(), episodes=2, eval_steps=15, reps=50)
-    assert driven == ["pretrained", "regq"]
-    assert (cell / "pretrained" / "evaluation_default.json").read_text() == kept
-    remade = json.loads((cell / "peer_regq" / "evaluation_default.json").read_text())
-    assert remade["pretrained_sha256"] == json.loads(before)["actor_sha256"] != "f" * 64
+    with pytest.raises(UsageError, match=f"is {start}, but seed 0's committed start .* is "
+                                         f"{'f' * 64}"):
+        mx.matrix(base, ["novice"], "steer_pedals", ["regq"], [0], out, results,
+                  tracks=(), episodes=2, eval_steps=15, reps=50)
+
+
+def test_a_committed_start_without_its_checkpoint_is_not_made_again(tmp_path, monkeypatch):
+    dest = tmp_path / "results" / "novice-steer_pedals"
+    (dest / "seed0" / "pretrained").mkdir(parents=True)
+    (dest / "seed0" / "pretrained" / "evaluation_default.json").write_text(
+        json.dumps({"actor_sha256": "a" * 64}))
+    monkeypatch.setattr("regq_agent.experiments.sweep.run_pretrained",
+                        lambda *a, **k: pytest.fail("a committed start was made again"))
+    cell = tmp_path / "runs" / "novice-steer_pedals"
+    with pytest.raises(UsageError, match=f"seed 0's start {'a' * 64} exists, but its "
+                                         "checkpoint is not in"):
+        mx._pretrained_stage(TINY.replace(seed=0), cell, ("default",), 2, 0, 15, dest)
+    # two starts committed for one seed: refused, both named
+    (dest / "seed0" / "pretrained" / "start.json").write_text(json.dumps({"sha256": "b" * 64}))
+    with pytest.raises(UsageError, match=f"{'a' * 64}, {'b' * 64}"):
+        mx.committed_start(dest / "seed0" / "pretrained")
 
 
 @pytest.mark.slow
