@@ -132,7 +132,7 @@ def test_ablation_reports_each_seeds_gain_over_its_own_pretrained_actor(tmp_path
     bot_mean = sum(bot) / len(bot)
     row = rows[1]
     assert row["gain_best_rl"] == pytest.approx(100 * (mean["1"] - mean["0"]) / bot_mean, abs=0.01)
-    assert row["gain_best_rl_std"] == 0.0  # one seed
+    assert row["gain_best_rl_std"] == ""  # one seed: no spread over seeds
     with pytest.raises(ValueError, match="unknown ablation variants"):
         ablate(TINY, ["nope"], [0], tmp_path)
 
@@ -177,4 +177,4 @@ def test_ablation_gain_over_the_fixed_pretrained_actor_on_the_same_episode_seeds
     assert row["seeds_vs_fixed"] == "0"
     assert row["gain_best_vs_fixed"] == pytest.approx(4.0)  # epoch 1: 89 against 85
     assert row["gain_last_vs_fixed"] == pytest.approx(-4.0)  # epoch 2: 71 against 75
-    assert row["gain_best_vs_fixed_std"] == 0.0
+    assert row["gain_best_vs_fixed_std"] == ""  # one seed (0) on the same episodes

@@ -275,9 +275,12 @@ def fixed_baseline_applies(rounds: dict[int, list[float]],
 
 
 def _mean_std(values: list[float]) -> tuple[float | str, float | str]:
+    """Mean and std over seeds of per-seed ``values``; the std is ``""`` for one seed (a
+    spread over seeds needs two), both ``""`` for none."""
     if not values:
         return "", ""
-    return round(float(np.mean(values)), 2), round(float(np.std(values)), 2)
+    std: float | str = round(float(np.std(values)), 2) if len(values) > 1 else ""
+    return round(float(np.mean(values)), 2), std
 
 
 def ablate(base: RacingConfig, variants: Sequence[str], seeds: Sequence[int], out: Path,
@@ -303,8 +306,9 @@ def ablate(base: RacingConfig, variants: Sequence[str], seeds: Sequence[int], ou
 def aggregate_ablation(out: Path, table: Path | None = None) -> list[dict[str, Any]]:
     """One row per variant: the RL stage's gain over the pretrained actor, in points of the
     bot's mean, per seed then mean and std over seeds (each seed against its own epoch 0 on the
-    same episode seeds): at the best epoch after epoch 0 and at the last epoch. Only trials
-    with all of the base's epochs count; longer trials count up to the base's epochs.
+    same episode seeds; no std from one seed): at the best epoch after epoch 0 and at the last
+    epoch. Only trials with all of the base's epochs count; longer trials count up to the
+    base's epochs.
 
     Where ``<out>/seed<S>/pretrained_rounds.csv`` holds the seed's unchanged pretrained actor
     driven on every epoch's episode seeds (:data:`PRETRAINED_ROUNDS`), the ``*_vs_fixed``
@@ -341,18 +345,17 @@ def aggregate_ablation(out: Path, table: Path | None = None) -> list[dict[str, A
                 last_fixed.append(diff[max(diff)])
         if not used:
             continue
-        gain_best, gain_last = np.subtract(best, pre), np.subtract(last, pre)
+        gain_best = _mean_std(list(np.subtract(best, pre)))
+        gain_last = _mean_std(list(np.subtract(last, pre)))
         best_vs_fixed, last_vs_fixed = _mean_std(best_fixed), _mean_std(last_fixed)
         rows.append({
             "variant": v, "what": ABLATIONS.get(v, ("?",))[0],
             "seeds": " ".join(map(str, used)), "epochs": base.epochs,
             "pct_pretrained_mean": round(float(np.mean(pre)), 2),
             "pct_best_mean_rl": round(float(np.mean(best)), 2),
-            "gain_best_rl": round(float(gain_best.mean()), 2),
-            "gain_best_rl_std": round(float(gain_best.std()), 2),
+            "gain_best_rl": gain_best[0], "gain_best_rl_std": gain_best[1],
             "pct_last_mean": round(float(np.mean(last)), 2),
-            "gain_last": round(float(gain_last.mean()), 2),
-            "gain_last_std": round(float(gain_last.std()), 2),
+            "gain_last": gain_last[0], "gain_last_std": gain_last[1],
             "seeds_vs_fixed": " ".join(map(str, fixed_seeds)),
             "gain_best_vs_fixed": best_vs_fixed[0],
             "gain_best_vs_fixed_std": best_vs_fixed[1],

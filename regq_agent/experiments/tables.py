@@ -61,8 +61,8 @@ def mujoco_table(path: Path, last_k: int = 3, plot: bool = True,
                 if e == env and v == variant:
                     curve.sort()
                     finals.append(np.mean([ret for _, ret in curve[-last_k:]]))
-            cells.append(f"{np.mean(finals):.0f} +- {np.std(finals):.0f} ({len(finals)})"
-                         if finals else "-")
+            cells.append("-" if not finals else f"{finals[0]:.0f} (1)" if len(finals) == 1
+                         else f"{np.mean(finals):.0f} +- {np.std(finals):.0f} ({len(finals)})")
         ref = reference_mean_return(env)
         lines.append(f"| {env} | {ref:.0f} | " + " | ".join(cells) + " |")
     steps = max(int(r["steps"]) for r in rows)
@@ -154,9 +154,12 @@ def default_runs_table(runs: list[Path]) -> str:
         lines.append(f"| {run.name} | {seed} | {last} | {means[0]:.1f} | {means[best]:.1f} "
                      f"({best}) | {means[best] - means[0]:+.1f} | {means[last]:.1f} | "
                      f"{means[last] - means[0]:+.1f} |")
-    if gains:
+    if len(gains) > 1:
         lines.append(f"\nGain at the best epoch after epoch 0: {np.mean(gains):+.1f} +- "
-                     f"{np.std(gains):.1f} points over {len(gains)} seed(s).")
+                     f"{np.std(gains):.1f} points (std over {len(gains)} seeds).")
+    elif gains:
+        lines.append(f"\nGain at the best epoch after epoch 0: {gains[0]:+.1f} points (one "
+                     "seed: no spread over seeds).")
     return "\n".join(lines)
 
 
@@ -182,19 +185,27 @@ def epochs_table(runs: list[Path]) -> str:
     return "\n".join(lines)
 
 
+def plus_minus(mean: float, std: float | str) -> str:
+    """``"+m +- s"``, a mean over seeds with its std over seeds; ``"+m (one seed)"`` where there
+    is no std (one seed has no spread over seeds to show)."""
+    return f"{mean:+} +- {std}" if std != "" else f"{mean:+} (one seed)"
+
+
 def ablation_table(rows: list[dict]) -> str:
     """The ablation of the default RL stage, from ``aggregate_ablation``'s rows."""
     lines = ["| variant | what | seeds | pretrained | best after epoch 0 | gain (+- std) | "
              "last epoch | last - pretrained (+- std) | same episodes: seeds, best gain, "
              "last gain |", "|---|---|---|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
-        fixed = (f"{r['seeds_vs_fixed']}: {r['gain_best_vs_fixed']:+} +- "
-                 f"{r['gain_best_vs_fixed_std']}, {r['gain_last_vs_fixed']:+} +- "
-                 f"{r['gain_last_vs_fixed_std']}" if r["seeds_vs_fixed"] else "")
+        fixed = (f"{r['seeds_vs_fixed']}: "
+                 f"{plus_minus(r['gain_best_vs_fixed'], r['gain_best_vs_fixed_std'])}, "
+                 f"{plus_minus(r['gain_last_vs_fixed'], r['gain_last_vs_fixed_std'])}"
+                 if r["seeds_vs_fixed"] else "")
         lines.append(f"| {r['variant']} | {r['what']} | {r['seeds']} | "
                      f"{r['pct_pretrained_mean']} | {r['pct_best_mean_rl']} | "
-                     f"{r['gain_best_rl']:+} +- {r['gain_best_rl_std']} | {r['pct_last_mean']} | "
-                     f"{r['gain_last']:+} +- {r['gain_last_std']} | {fixed} |")
+                     f"{plus_minus(r['gain_best_rl'], r['gain_best_rl_std'])} | "
+                     f"{r['pct_last_mean']} | "
+                     f"{plus_minus(r['gain_last'], r['gain_last_std'])} | {fixed} |")
     return "\n".join(lines)
 
 
