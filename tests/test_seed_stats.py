@@ -129,7 +129,7 @@ def test_at_3_seeds_the_t_interval_covers_and_the_whole_seed_bootstrap_undercove
     # the benchmark's 3 seeds: a resample of 3 seed means has 10 distinct values, so the
     # bootstrap cannot reach the t-interval's width; that is why the tables print both
     y = correlated_experiments(1000, seeds=3, seed=6)
-    ests = [seed_estimate(y[j], seed=j, reps=300) for j in range(300)]
+    ests = [seed_estimate(y[j], seed=j, reps=300) for j in range(len(y))]  # 95.1%, 72.0%
     t_cover = np.mean([e.t_lo <= TRUE_MEAN <= e.t_hi for e in ests])
     boot_cover = np.mean([e.lo <= TRUE_MEAN <= e.hi for e in ests])
     assert t_cover >= 0.9 and boot_cover < 0.85, (t_cover, boot_cover)
