@@ -11,18 +11,17 @@ tasks = tracks or references, percentile method; never episodes as tasks). Below
 states the seeds' SD and the smallest difference that a paired t-test on that many seeds
 detects with 80% power (:func:`detectable_difference`).
 
-The rest of this module is the per-array machinery (:func:`interval_estimate`) of one run:
-scores are laid out as in ``rliable`` (Agarwal et al., "Deep Reinforcement Learning at the Edge
-of the Statistical Precipice", NeurIPS 2021): a ``(num_runs, num_tasks)`` array, here
-``(seeds, evaluation episodes)``. The interquartile mean (IQM) is the mean of the middle 50% of
-all ``num_runs * num_tasks`` scores; its 95% confidence interval comes from ``rliable``'s
-stratified bootstrap, which resamples the runs within each task (each evaluation episode is a
-stratum), with a fixed seed so that a table regenerates exactly.
-
-One run has nothing to resample within a stratum: its CI is taken over its episodes instead,
-as the runs of a single task (:func:`over_episodes` gives that layout). That interval is about
-that one trained actor on the evaluation set, not about the method: another seed's actor
-differs by more than its width.
+The rest of this module is rliable's machinery on an array (:func:`interval_estimate`), used
+for one run's own interval over its episodes: scores laid out as in ``rliable`` (Agarwal et
+al., "Deep Reinforcement Learning at the Edge of the Statistical Precipice", NeurIPS 2021), a
+``(num_runs, num_tasks)`` array. The interquartile mean (IQM) is the mean of the middle 50% of
+all ``num_runs * num_tasks`` scores; its 95% CI comes from rliable's stratified bootstrap,
+which resamples the runs within each task, with a fixed seed so that a table regenerates
+exactly. A run's ``(K,)`` episodes become the runs of one task (:func:`over_episodes`). That
+interval is about that one trained actor on the evaluation set, not about the method: another
+seed's actor differs by more than its width. A ``(seeds, episodes)`` array must not be given
+to it as runs x tasks (episodes as strata): that treats a seed's correlated episodes as
+independent and gives intervals too narrow; :func:`seed_estimate` is the estimate over seeds.
 
 Scores are normalised per episode by the default bot's return on that same episode, the
 yardstick (:func:`pct_of`), and comparisons are paired per episode (:func:`paired_gain`):
