@@ -19,7 +19,7 @@ PEDALS = TINY.replace(control="steer_pedals")
 
 
 def _stuck_within_one_window(pedal: float) -> bool:
-    env = gym.make("RegQRacing-v0", control="steer_pedals", obs_type="state")
+    env = gym.make("RegQRacing-v1", control="steer_pedals", obs_type="state")
     env.reset(seed=0)
     stuck = False
     for _ in range(env.unwrapped.stuck_steps + 1):
@@ -38,8 +38,8 @@ def test_the_launch_pedal_is_the_edge_between_stuck_and_away():
 
 
 def test_the_stuck_window_in_steps_follows_the_env_option():
-    assert gym.make("RegQRacing-v0", obs_type="state").unwrapped.stuck_steps == 60
-    env = gym.make("RegQRacing-v0", obs_type="state", stuck_window_s=1.5)
+    assert gym.make("RegQRacing-v1", obs_type="state").unwrapped.stuck_steps == 60
+    env = gym.make("RegQRacing-v1", obs_type="state", stuck_window_s=1.5)
     assert env.unwrapped.stuck_steps == 30
 
 
