@@ -193,7 +193,7 @@ def aggregate_peers(out: Path, table: Path | None = None) -> list[dict[str, Any]
     table = table or out / "racing_peers.csv"
     write_csv(table, COLUMNS, rows)
     if rows:
-        plot_peers(table.with_suffix(".png"), rows, base.track)
+        plot_peers(table.with_suffix(".png"), rows, base.track, base.env_id)
     return rows
 
 
@@ -206,7 +206,8 @@ def summarise(rows: Sequence[dict[str, Any]]) -> dict[tuple[str, str, int], tupl
     return {k: (float(np.mean(v)), float(np.std(v)), len(v)) for k, v in groups.items()}
 
 
-def plot_peers(path: Path, rows: Sequence[dict[str, Any]], track: str) -> None:
+def plot_peers(path: Path, rows: Sequence[dict[str, Any]], track: str,
+               env_id: str = "RegQRacing-v0") -> None:
     """% of the bot's mean against samples on the training track, a curve and band per method."""
     from regq_agent.experiments.plots import _save, plt
 
@@ -221,7 +222,7 @@ def plot_peers(path: Path, rows: Sequence[dict[str, Any]], track: str) -> None:
         ax.fill_between(x, m - sd, m + sd, alpha=0.15)
     ax.set_xlabel("env samples after pretraining")
     ax.set_ylabel("% of the bot's mean return")
-    ax.set_title(f"Peers on RegQRacing-v0 ({track} track), mean +- std over seeds")
+    ax.set_title(f"Peers on {env_id} ({track} track), mean +- std over seeds")
     ax.grid(alpha=0.3)
     ax.legend()
     _save(fig, path)

@@ -74,7 +74,8 @@ def _save(fig: Any, path: Path, tight: bool = True) -> None:
 
 
 def plot_sample_efficiency(path: Path, rows: Sequence[Mapping[str, Any]], best: float | None,
-                           preset: str, floors: Mapping[str, float]) -> None:
+                           preset: str, floors: Mapping[str, float],
+                           env_id: str = "RegQRacing-v0") -> None:
     """% of the bot against samples learned from (``sweep.sample_efficiency``'s rows).
 
     Draws SAC, alphas 100, 0.25, 0 and ``best`` (each starting at the pretrained actor), the
@@ -110,7 +111,7 @@ def plot_sample_efficiency(path: Path, rows: Sequence[Mapping[str, Any]], best: 
     ax.axhline(100, color="k", ls="--", lw=1.2, label="bot")
     ax.set_xlabel("environment samples learned from")
     ax.set_ylabel("mean test reward, % of the bot's mean")
-    ax.set_title(f"RegQRacing-v0 sample efficiency, preset {preset}", fontsize=10)
+    ax.set_title(f"{env_id} sample efficiency, preset {preset}", fontsize=10)
     ax.grid(alpha=0.3)
     low = min([float(r["mean_pct_of_bot"]) for r in rows] + [100.0])
     ax.set_ylim(min(low - 25.0, 50.0), 105.0)  # room for the legend below the curves

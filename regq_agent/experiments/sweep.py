@@ -229,7 +229,7 @@ def aggregate(out: Path, table: Path | None = None) -> list[dict[str, Any]]:
         from regq_agent.experiments.plots import plot_epochs
 
         seeds_used = sorted(bot_by_seed)
-        title = f"RegQRacing-v0 alpha sweep, preset {base.preset}, seeds {seeds_used}"
+        title = f"{base.env_id} alpha sweep, preset {base.preset}, seeds {seeds_used}"
         plot_epochs(table.with_name("racing_alpha_sweep_all.png"), curves, bots, title=title)
         ranked = sorted(rows, key=best_alpha_key)
         largest = max(rows, key=lambda r: r["alpha"])
@@ -433,7 +433,8 @@ def sample_efficiency(out: Path, sac_runs: Sequence[Path], table: Path,
     write_csv(table, EFFICIENCY_COLUMNS, rows)
     from regq_agent.experiments.plots import plot_sample_efficiency
 
-    plot_sample_efficiency(table.with_suffix(".png"), rows, best_alpha, base.preset, floors or {})
+    plot_sample_efficiency(table.with_suffix(".png"), rows, best_alpha, base.preset, floors or {},
+                           base.env_id)
     return rows
 
 

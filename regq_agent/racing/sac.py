@@ -7,7 +7,8 @@ On pixels SAC uses SB3's ``CnnPolicy``; on the state track (``--obs state``, or 
 config with ``obs="state"``) its ``MlpPolicy`` (SB3's default 256 x 256 networks) on the
 env's 9-number state vector; :func:`train_sac` picks by the env's observation space.
 
-The env is used exactly as ``gym.make("RegQRacing-v0")`` gives it (the reuse promise): SAC learns
+The env is used exactly as ``gym.make(env_id)`` gives it (the reuse promise; ``--env-id``,
+default ``RegQRacing-v1``): SAC learns
 steering from 96x96 pixels (or the state vector) and the reward alone;
 ``info["reference_action"]`` is ignored. Every ``eval_every`` environment samples the
 deterministic policy drives ``eval_episodes`` test episodes of the racing protocol (3000
@@ -247,6 +248,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--gradient-steps", type=int, default=defaults.gradient_steps,
                         help="gradient steps per training phase (SB3's default: 1)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--env-id", default="RegQRacing-v1",
+                        choices=("RegQRacing-v0", "RegQRacing-v1"),
+                        help="the registered racing env (RegQRacing-v0 for the paper's rules)")
     parser.add_argument("--track", default="default")
     parser.add_argument("--obs", default="pixels", choices=("pixels", "state"),
                         help="what SAC observes: 96x96 frames (CnnPolicy) or the env's state "
@@ -270,7 +274,7 @@ def main(argv: list[str] | None = None) -> int:
         gradient_steps=args.gradient_steps, seed=args.seed, threads=args.threads)
 
     def make() -> gym.Env:
-        return gym.make("RegQRacing-v0", track=args.track, max_episode_steps=args.episode_steps,
+        return gym.make(args.env_id, track=args.track, max_episode_steps=args.episode_steps,
                         **({"obs_type": "state"} if args.obs == "state" else {}))
 
     train_sac(make, args.out, settings, vars(args), resume=args.resume)

@@ -13,16 +13,16 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
-from regq_envs.numeric import is_integer, is_real
+from regq_envs.numeric import is_integer
 from regq_envs.racing.bot import BotParams, CarState, SimplixBot
 from regq_envs.racing.car import Car, CarSpec, walled_space
-from regq_envs.racing.options import check_options, make_track
+from regq_envs.racing.options import check_options, make_track, start_index
 from regq_envs.racing.references import make_reference
 from regq_envs.racing.render import TrackImage, ViewRenderer
+from regq_envs.racing.state import STATE_HIGH, lookahead_samples, state_vector
 from regq_envs.racing.track import Track
 
 CONTROL_DT_S = 0.05
-STATE_LOOKAHEAD_M = (10.0, 25.0, 50.0, 100.0)
 #: Velocity along the track's direction (m/s) below whose negative the car drives the wrong way.
 WRONG_WAY_SPEED_MPS = 1.0
 
@@ -200,13 +200,13 @@ class RegQRacing(gym.Env[NDArray[Any], NDArray[np.float32]]):
         self.track = make_track(track)
         self.car_spec = CarSpec.load(car)
         self.control = control
-        self.steer_range = float(steer_range)
+        self.steer_range = steer_range
         self.obs_type = obs_type
         self.render_mode = render_mode
         self.physics_substeps = physics_substeps
         self._dt_sub = CONTROL_DT_S / physics_substeps
         self.stuck_steps = max(1, round(stuck_window_s / CONTROL_DT_S))  #: stuck-test window, steps
-        self._stuck_speed = float(stuck_speed_mps)
+        self._stuck_speed = stuck_speed_mps
         self.reference_name = reference
         self.reward_mode = reward
         self.wrong_way_pays = wrong_way_pays
@@ -220,10 +220,7 @@ class RegQRacing(gym.Env[NDArray[Any], NDArray[np.float32]]):
         if obs_type == "pixels":
             self.observation_space = spaces.Box(0, 255, (*size, 3), np.uint8)
         else:
-            high = np.array([4.0, 5.0, math.pi, 20.0, 100.0] + [50.0] * len(STATE_LOOKAHEAD_M),
-                            dtype=np.float32)
-            self.observation_space = spaces.Box(-high, high, dtype=np.float32)
-            self._state_high = high
+            self.observation_space = spaces.Box(-STATE_HIGH, STATE_HIGH, dtype=np.float32)
 
         #: the default bot: the pedals of control="steer", and the reference when reference="bot"
         self.bot = SimplixBot(self.track, self.car_spec, self.steer_range, control, bot_params,
@@ -233,25 +230,29 @@ class RegQRacing(gym.Env[NDArray[Any], NDArray[np.float32]]):
                                         control, bot_params, bot_steer_limit, bot=self.bot)
         self._build_world()
         self._obs_size = size
-        self._view_m = float(view_m)
+        self._view_m = view_m
         self._view: ViewRenderer | None = None
         if obs_type == "pixels":
             ppm = size[1] / view_m
             image = self.track.derived(("image", ppm), lambda: TrackImage(self.track, ppm))
             self._view = ViewRenderer(image, size, view_m, 0.7, self.car_spec)
         self._human_view: ViewRenderer | None = None
-        self._state_lookahead = [round(m / self.track.ds_m) for m in STATE_LOOKAHEAD_M]
-        self._curv = self.track.curvature.tolist()
-        self._halfw = (self.track.width / 2).tolist()
-        self._tx = self.track.tangent[:, 0].tolist()
-        self._ty = self.track.tangent[:, 1].tolist()
-        self._escape = (self.track.width / 2 + self.track.wall_margin_m + 3.0).tolist()
+        self._read_track()
         #: the car's (x, y, heading, vx, vy) as of the last change (Car.pose), which the
         #: reference, observation and info read instead of asking the body again
         self._pose = self.car.pose()
         self._reset_episode_state()
 
     # -- construction ------------------------------------------------------------------------
+    def _read_track(self) -> None:
+        """The track's per-sample numbers as Python lists, which the step reads by index."""
+        track = self.track
+        self._state_lookahead = lookahead_samples(track)
+        self._curv = track.curvature.tolist()
+        self._halfw = (track.width / 2).tolist()
+        self._tx, self._ty = track.tangent[:, 0].tolist(), track.tangent[:, 1].tolist()
+        self._escape = (track.width / 2 + track.wall_margin_m + 3.0).tolist()
+
     def _build_world(self) -> None:
         self.space = walled_space(self.track)
         self.car = Car(self.car_spec, self.space)
@@ -276,7 +277,7 @@ class RegQRacing(gym.Env[NDArray[Any], NDArray[np.float32]]):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[NDArray[Any], dict[str, Any]]:
         super().reset(seed=int(seed) if is_integer(seed) else seed)  # NumPy ints too
-        start = self._start_index(options)
+        start = start_index(self.track, options)
         self._reset_episode_state()
         lateral = float(self.np_random.uniform(-0.5, 0.5))
         heading_err = float(self.np_random.uniform(-0.02, 0.02))
@@ -377,22 +378,6 @@ class RegQRacing(gym.Env[NDArray[Any], NDArray[np.float32]]):
         return frame
 
     # -- internals ---------------------------------------------------------------------------
-    def _start_index(self, options: dict[str, Any] | None) -> int:
-        """The centre-line sample an episode starts at: 0, or the sample nearest
-        ``options["start_progress"]`` (a fraction of the lap length in [0, 1))."""
-        if not options:
-            return 0
-        unknown = set(options) - {"start_progress"}
-        if unknown:
-            raise ValueError(f"unknown reset option(s) {sorted(unknown)}; RegQRacing takes "
-                             "'start_progress'")
-        frac = options["start_progress"]
-        if not (is_real(frac) and math.isfinite(frac) and 0 <= frac < 1):
-            raise ValueError(f"start_progress must be a number in [0, 1) (Python's or NumPy's),"
-                             f" got {frac!r}")
-        s = np.asarray(self.track.s)
-        return int(np.searchsorted(s, float(frac) * self.track.length_m, side="right") - 1)
-
     def _check_action(self, action: Any) -> list[float]:
         try:
             arr = np.asarray(action, dtype=np.float64)
@@ -486,16 +471,8 @@ class RegQRacing(gym.Env[NDArray[Any], NDArray[np.float32]]):
         return obs
 
     def _state_vector(self) -> NDArray[np.float32]:
-        track, i = self.track, self._index
-        x, y, h, vx, vy = self._pose
-        _, lateral = track.frame(i, x, y)
-        heading_err = (h - track.heading_rad(i) + math.pi) % (2 * math.pi) - math.pi
-        v_lat = -vx * math.sin(h) + vy * math.cos(h)
-        n = track.n
-        ahead = [self._curv[(i + k) % n] * 50.0 for k in self._state_lookahead]
-        vec = np.array([math.hypot(vx, vy) / 50.0, lateral / self._halfw[i], heading_err,
-                        self.car.body.angular_velocity, v_lat, *ahead], dtype=np.float32)
-        return np.clip(vec, -self._state_high, self._state_high)
+        return state_vector(self.track, self._index, self._pose, self.car.body.angular_velocity,
+                            self._curv, self._halfw, self._state_lookahead)
 
     def _info(self, speed: float, reward: float, wrong_way: bool, recovered: bool,
               cause: str | None) -> dict[str, Any]:

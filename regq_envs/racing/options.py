@@ -3,8 +3,10 @@ built, and the track an argument names."""
 
 from __future__ import annotations
 
+import math
 import os
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -12,7 +14,7 @@ from regq_envs.numeric import is_finite_real, is_integer, is_real
 from regq_envs.racing.references import REFERENCES
 from regq_envs.racing.track import Track
 
-__all__ = ["CONTROLS", "OBS_TYPES", "REWARDS", "check_options", "make_track"]
+__all__ = ["CONTROLS", "OBS_TYPES", "REWARDS", "check_options", "make_track", "start_index"]
 
 CONTROLS = ("steer", "steer_pedals")
 OBS_TYPES = ("pixels", "state")
@@ -92,3 +94,24 @@ def make_track(track: str | os.PathLike[str] | Track) -> Track:
             raise ValueError(f"procedural track needs an integer seed, got {track!r}") from None
         return Track.procedural(seed)
     return Track.load(track)
+
+
+def start_index(track: Track, options: Mapping[str, Any] | None) -> int:
+    """The centre-line sample an episode starts at: 0, or the sample nearest
+    ``options["start_progress"]`` (a fraction of the lap length in [0, 1)).
+
+    Raises:
+        ValueError: an unknown option, or a ``start_progress`` that is not a number in [0, 1).
+    """
+    if not options:
+        return 0
+    unknown = set(options) - {"start_progress"}
+    if unknown:
+        raise ValueError(f"unknown reset option(s) {sorted(unknown)}; RegQRacing takes "
+                         "'start_progress'")
+    frac = options["start_progress"]
+    if not (is_real(frac) and math.isfinite(frac) and 0 <= frac < 1):
+        raise ValueError(f"start_progress must be a number in [0, 1) (Python's or NumPy's),"
+                         f" got {frac!r}")
+    s = np.asarray(track.s)
+    return int(np.searchsorted(s, float(frac) * track.length_m, side="right") - 1)
