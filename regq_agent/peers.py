@@ -35,6 +35,13 @@ of its paper (:data:`RECIPES`, :func:`recipe`):
   ``ibrl_critics`` (default 2) sets the ensemble's size: 5 or 10 is their code's critic for
   state observations, the TD target's min over a random pair of members and the actor
   maximising the min over all of them.
+* ``residual``: Silver, Allen, Tenenbaum and Kaelbling, "Residual Policy Learning", 2018, on a
+  frozen BC actor as in Ankile et al. 2025 (ResFiT): ``a = clip(pi_BC(x) + delta(x))`` with a
+  bounded residual whose last layer starts at zero (:class:`regq_agent.residual.ResidualActor`);
+  ``delta`` maximises Q alone, the labels are not read after pretraining. Published recipe:
+  TD3's (Fujimoto, van Hoof and Meger 2018), on the executed action: twin critics with the
+  min target, target networks (tau 0.005), target-policy smoothing (std 0.2 clipped at 0.5),
+  one actor step per 2 critic steps and exploration noise of std 0.1 while collecting data.
 
 Shapes: ``B`` batch, ``d`` action dimensions; ``q_*`` are ``(B,)``, actions ``(B, d)``.
 
@@ -58,7 +65,7 @@ __all__ = ["CRITIC_TARGETS", "METHODS", "PEER_RECIPES", "RECIPES", "VARIANTS", "
            "smoothed_action", "td3bc_actor_loss"]
 
 #: The learning rules a racing run can use (``--method``); ``regq`` is the paper's eq. (4).
-METHODS = ("regq", "dagger", "td3bc", "qfilter", "ibrl")
+METHODS = ("regq", "dagger", "td3bc", "qfilter", "ibrl", "residual")
 #: ``peer_recipe``: each method's published critic and rules, or the paper's critic for all.
 PEER_RECIPES = ("published", "shared")
 #: How an ensemble's TD target is formed: ``single`` (member k's own Q at the next state, the
@@ -101,15 +108,17 @@ RECIPES: dict[str, Recipe] = {
     "ibrl": Recipe(ensemble=2, target="min_pair", tau=0.01, policy_noise=0.1, noise_clip=0.3,
                    explore_std=0.1, actor_q="min", boundary=False),
     "qfilter": Recipe(tau=0.05, rl_weight=1e-3, bc_weight=1.0, boundary=False),
+    "residual": Recipe(ensemble=2, target="min_pair", tau=0.005, policy_noise=0.2,
+                       noise_clip=0.5, actor_every=2, explore_std=0.1, boundary=False),
 }
 
 
 def recipe(method: str, peer_recipe: str, ensemble: int = 1, target: str = "single",
            ibrl_critics: int = 2) -> Recipe:
     """The recipe of ``method``: its published one (``peer_recipe="published"``, for td3bc,
-    ibrl and qfilter; ibrl with ``ibrl_critics`` critics), else the paper's critic with the
-    run's ``critic_ensemble`` and ``critic_target`` (regq and dagger always; ``"shared"``:
-    every method)."""
+    ibrl, qfilter and residual; ibrl with ``ibrl_critics`` critics), else the paper's critic
+    with the run's ``critic_ensemble`` and ``critic_target`` (regq and dagger always;
+    ``"shared"``: every method)."""
     if method not in METHODS:
         raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
     if peer_recipe not in PEER_RECIPES:

@@ -22,7 +22,8 @@ from regq_agent.losses import (
 )
 from regq_agent.networks import Actor, Critic
 from regq_agent.racing import greedy
-from regq_agent.racing.config import RacingConfig, check_compatible, to_dict
+from regq_agent.racing.compat import check_compatible
+from regq_agent.racing.config import RacingConfig, to_dict
 from regq_agent.racing.config_cli import from_json, parse_config, to_json
 from regq_agent.racing.data import (
     action_noise,

@@ -17,7 +17,8 @@ import torch
 
 import regq_envs  # noqa: F401
 from regq_agent.networks import Actor, Critic, CriticEnsemble
-from regq_agent.racing.config import STATE_DIM, RacingConfig, check_compatible, from_dict
+from regq_agent.racing.compat import check_compatible
+from regq_agent.racing.config import STATE_DIM, RacingConfig, from_dict
 from regq_agent.racing.config_cli import parse_config
 from regq_agent.racing.encoders import StateEncoder, feature_stream, make_actor, make_encoder
 from regq_agent.racing.presets import PRESETS, STATE_DEFAULTS
@@ -95,7 +96,7 @@ def test_the_state_actor_follows_its_config():
     assert actor.net[0].in_features == STATE_DIM
 
 
-@pytest.mark.parametrize("method", ["regq", "dagger", "td3bc", "qfilter", "ibrl"])
+@pytest.mark.parametrize("method", ["regq", "dagger", "td3bc", "qfilter", "ibrl", "residual"])
 def test_each_method_runs_two_rounds_on_the_state(tmp_path, method):
     from regq_agent.racing.greedy import train
 

@@ -230,7 +230,8 @@ def plot_peers(path: Path, rows: Sequence[dict[str, Any]], track: str,
 
 def main(argv: list[str] | None = None) -> int:
     parser = Parser(prog=f"{invoked_as()} peers", description=__doc__.splitlines()[0])
-    parser.add_argument("--methods", nargs="+", default=list(METHODS), choices=CHOICES)
+    parser.add_argument("--methods", nargs="+", choices=CHOICES,
+                        default=[m for m in METHODS if m != "residual"])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])
     parser.add_argument("--preset", choices=sorted(PRESETS), default="cpu")
     parser.add_argument("--out", type=Path, default=Path("runs/sweep"))

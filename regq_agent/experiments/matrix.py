@@ -111,7 +111,7 @@ __all__ = ["DEFAULT_BOT_FILE", "SMALL_FILES", "cell_dir", "default_bot_mean", "e
 ENV_ID = "RegQRacing-v1"
 #: A trial's files that are copied to the results folder (no checkpoint, no dataset).
 SMALL_FILES = ("config.json", "metrics.csv", "summary.json", "diagnostics.csv", "done.json",
-               "fig3.png", "eval.csv", "start.json")
+               "fig3.png", "eval.csv", "start.json", "curve.csv")
 #: What ``--methods`` takes: the comparison's methods and variants, and ``pretrained`` (each
 #: seed's shared stages and their evaluation alone, which every other job also runs first).
 METHOD_CHOICES = (PRETRAINED, *compare.CHOICES, SAC)
@@ -148,7 +148,7 @@ def _copy_small_files(run: Path, dest: Path) -> None:
     dest.mkdir(parents=True, exist_ok=True)
     for path in sorted(run.iterdir()):
         if path.is_file() and (path.name in SMALL_FILES or (
-                path.name.startswith("evaluation") and path.suffix == ".json")):
+                path.name.startswith(("evaluation", "curve_")) and path.suffix == ".json")):
             shutil.copy2(path, dest / path.name)
 
 

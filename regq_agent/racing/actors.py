@@ -30,7 +30,13 @@ from regq_agent.networks import Actor
 from regq_agent.precision import set_precision
 from regq_agent.racing.config import RacingConfig, from_dict, to_dict
 from regq_agent.racing.data import LockstepActor, ProposalChooser, make_env
-from regq_agent.racing.encoders import Encoder, feature_stream, make_actor, make_encoder
+from regq_agent.racing.encoders import (
+    Encoder,
+    actor_for_state,
+    feature_stream,
+    make_actor,
+    make_encoder,
+)
 from regq_agent.racing.updates import make_critic
 from regq_envs.racing.evaluation import EvalEpisode
 from regq_envs.rollout import EpisodeRecord, run_lockstep
@@ -80,7 +86,7 @@ def load_actor(path: Path) -> RunActor:
     net.freeze()
     acting = ck.get("acting_actor") or ck["actor"]
     d = cfg.action_dim
-    actor = make_actor(cfg)
+    actor = actor_for_state(cfg, acting)  # a residual run's actor is a ResidualActor
     actor.load_state_dict(acting)
     actor.eval()
     modules: list[torch.nn.Module] = [net, actor]

@@ -19,11 +19,11 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from regq_agent.cli import UsageError, option
+from regq_agent.cli import option
 from regq_agent.peers import CRITIC_TARGETS, METHODS, PEER_RECIPES, RECIPES, Recipe, recipe
 from regq_agent.precision import PRECISIONS
 
-__all__ = ["RacingConfig", "check_compatible", "from_dict", "to_dict"]
+__all__ = ["RacingConfig", "from_dict", "to_dict"]
 
 
 RHO_FORMS = ("paper", "l2", "loss7")
@@ -131,6 +131,11 @@ class RacingConfig:
         "reference and the bot on this many episodes of the fixed evaluation set (starts spread "
         "along the lap; evaluation.json, CIs over this run's episodes); 0: none (not in the "
         "paper)"
+    )
+    curve_samples: tuple[int, ...] = _f(
+        (), "learning-curve points: when the samples learned from first reach each of these "
+        "(after that epoch's updates), the acting actor drives the fixed evaluation set "
+        "(eval_episodes, else 10; curve_<N>.json and curve.csv); none by default"
     )
     report_videos: bool = _f(
         True, "the run's closing report.html gets videos of the last round's best and worst "
@@ -249,9 +254,15 @@ class RacingConfig:
         "regq", "the actor's learning rule: regq (the paper's eq. (4)), or a peer method on the "
         "same labels, critic and budget (regq_agent.peers): dagger (regression on the "
         "aggregated labelled states, no critic), td3bc, qfilter (BC weight alpha), ibrl "
-        "(the frozen pretrained actor proposes beside the RL actor; the critic picks)"
+        "(the frozen pretrained actor proposes beside the RL actor; the critic picks), "
+        "residual (TD3 on a bounded residual around the frozen pretrained actor)"
     )
     td3bc_lambda: float = _f(2.5, "TD3+BC's lambda (Fujimoto and Gu 2021: 2.5)")
+    residual_bound: float = _f(0.3, "method residual: the largest |a - pi_BC(x)| per action "
+                               "dimension, action units, in (0, 2]")
+    residual_base: str = _f("pretrained", "method residual refines: 'pretrained' (the frozen "
+                            "pretrained actor) or 'reference' (its action, carried after the "
+                            "state: a diagnostic; obs state)")
     batch_size: int = _f(64, "replay samples per critic/actor step (not in the paper)")
     replay_capacity: int = _f(100_000, "replay buffer capacity in steps (not in the paper)")
 
@@ -276,7 +287,7 @@ class RacingConfig:
 
     def __post_init__(self) -> None:
         # tuples may arrive as lists (JSON, argparse)
-        for name in ("actor_hidden", "critic_hidden"):
+        for name in ("actor_hidden", "critic_hidden", "curve_samples"):
             value = getattr(self, name)
             if not isinstance(value, tuple):
                 object.__setattr__(self, name, tuple(value))
@@ -330,6 +341,9 @@ class RacingConfig:
                                 f"{getattr(self, name)!r}")
         if self.method not in METHODS:
             problems.append(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
+        if isinstance(self.residual_bound, bool) or not (
+                isinstance(self.residual_bound, int | float) and 0 < self.residual_bound <= 2):
+            problems.append(f"residual_bound must be in (0, 2], got {self.residual_bound!r}")
         if not isinstance(self.actor_dataset_share, int | float) or not (
                 0 <= self.actor_dataset_share < 1):
             problems.append(f"actor_dataset_share must be in [0, 1), got "
@@ -354,6 +368,10 @@ class RacingConfig:
             v = getattr(self, name)
             if not v or any(not isinstance(h, int) or h < 1 for h in v):
                 problems.append(f"{name} must be one or more ints >= 1, got {v!r}")
+        points = self.curve_samples
+        if any(isinstance(m, bool) or not isinstance(m, int) or m < 1 for m in points) or list(
+                points) != sorted(set(points)):
+            problems.append(f"curve_samples must be increasing ints >= 1, got {points!r}")
         if self.device not in ("cpu", "cuda", "auto") and not self.device.startswith("cuda:"):
             problems.append(f"device must be 'cpu', 'cuda[:N]' or 'auto', got {self.device!r}")
         problems += self._obs_problems()
@@ -369,20 +387,31 @@ class RacingConfig:
             return [f"obs must be one of {', '.join(OBS)}, got {self.obs!r}"]
         if isinstance(k, bool) or not isinstance(k, int) or k < 1:
             return [f"state_history must be an int >= 1, got {k!r}"]
-        if self.obs == "pixels":
-            return ["state_history and state_history_actions need obs 'state'"] if (
-                k > 1 or self.state_history_actions) else []
+        if self.obs == "pixels" and (k > 1 or self.state_history_actions):
+            return ["state_history and state_history_actions need obs 'state'"]
+        if self.residual_base not in ("pretrained", "reference"):
+            return [f"residual_base must be pretrained or reference, not {self.residual_base!r}"]
+        if self.residual_base == "reference" and (self.obs, self.method) != ("state", "residual"):
+            return ["residual_base 'reference' needs method residual and obs 'state'"]
         return [f"obs 'state' has no {name} (it records its own dataset and has no backbone)"
-                for name in ("dataset_id", "backbone_weights") if getattr(self, name)]
+                for name in ("dataset_id", "backbone_weights")
+                if self.obs == "state" and getattr(self, name)]
 
     @property
     def feature_width(self) -> int:
         """``F``, one step's features as the actor, critic and replay read them:
-        ``feature_dim`` (pixels) or ``k S`` (state, ``S`` = STATE_DIM), plus ``k d`` with
-        ``state_history_actions``."""
+        ``feature_dim`` (pixels) or ``k S`` (state, ``S`` = :attr:`state_width`), plus ``k d``
+        with ``state_history_actions``."""
         if self.obs == "pixels":
             return self.feature_dim
-        return self.state_history * (STATE_DIM + self.action_dim * self.state_history_actions)
+        return self.state_history * (self.state_width
+                                     + self.action_dim * self.state_history_actions)
+
+    @property
+    def state_width(self) -> int:
+        """``S``, one observed state's width: STATE_DIM, plus ``d`` where the observation
+        carries the reference's action (``residual_base`` "reference")."""
+        return STATE_DIM + self.action_dim * (self.residual_base == "reference")
 
     @property
     def action_dim(self) -> int:
@@ -397,8 +426,7 @@ class RacingConfig:
 
     @property
     def action_names(self) -> tuple[str, ...]:
-        """The action dimensions' names, ``d`` of them (``("steer",)`` or ``("steer",
-        "pedal")``)."""
+        """The action dimensions' names, ``d`` of them (``("steer",)``, ``("steer", "pedal")``)."""
         return ACTION_NAMES[self.control]
     def _critic_problems(self) -> list[str]:
         """The critic options (horizon, decision interval, n-step, ensemble) out of range."""
@@ -470,31 +498,3 @@ def from_dict(data: dict[str, Any], cls: type[RacingConfig] = RacingConfig) -> R
     if unknown:
         raise ValueError(f"unknown {cls.__name__} fields: {unknown}")
     return cls(**data)
-
-
-# ------------------------------------------------------------------------------ runs
-#: config fields read only by the RL stage's options (free to differ under --init-from)
-RL_OPTIONS = ("rho_form", "weight_form", "boundary_weight", "critic_warmup_steps",
-              "actor_dataset_share", "actor_lr_warmup_steps", "rl_soft_update",
-              "explore_episodes", "explore_steer_noise", "critic_layer_norm", "method",
-              "td3bc_lambda", "rl_keep_best", "horizon_s", "action_repeat", "critic_form",
-              "n_step", "critic_ensemble", "critic_target", "peer_recipe",
-              "ibrl_critics")
-
-
-def check_compatible(cfg: RacingConfig, other: RacingConfig, source: object,
-                     same_run: bool) -> None:
-    """Refuse to resume (or initialise) from a checkpoint made with another configuration."""
-    mine, theirs = to_dict(cfg), to_dict(other)
-    free = {"epochs", "stop_after_pretrain", "torch_threads", "tensorboard", "report_videos",
-            "eval_episodes"}
-    if not same_run:  # --init-from: fields read only by the epochs (stage 5) may differ
-        free |= {"preset", "alpha", "rho_eps", "boundary_augmentation", "boundary_mode",
-                 "n_gd_update_critic",
-                 "n_gd_update_actor", "actor_lr", "critic_lr", "gamma", "reward_scale",
-                 "replay_capacity", "critic_hidden", "n_testing_episodes",
-                 "dataset_in_replay", *RL_OPTIONS}
-    diff = sorted(k for k in mine if k not in free and mine[k] != theirs.get(k))
-    if diff:
-        raise UsageError(f"checkpoint {source} was made with another configuration "
-                         f"(differs in {', '.join(diff)})")

@@ -21,7 +21,7 @@ import regq_agent.racing.diagnostics as diag
 from regq_agent.networks import Actor, Critic
 from regq_agent.peers import ibrl_select
 from regq_agent.racing.config import ACTION_NAMES, RacingConfig
-from regq_agent.racing.encoders import Encoder, feature_dtype, feature_stream
+from regq_agent.racing.encoders import Encoder, ReferenceInState, feature_dtype, feature_stream
 from regq_agent.racing.replay import FeatureReplayBuffer
 from regq_agent.racing.results import EpisodeResult
 from regq_envs.atomic import atomic_write
@@ -42,8 +42,10 @@ def make_env(cfg: RacingConfig, steps: int | None = None, track: str | None = No
     kwargs = run_env_kwargs(cfg)
     if track is not None:
         kwargs["track"] = track
-    return gym.make(cfg.env_id, **kwargs, max_episode_steps=steps or cfg.l_testing_episodes,
-                    **env_kwargs)
+    env = gym.make(cfg.env_id, **kwargs, max_episode_steps=steps or cfg.l_testing_episodes,
+                   **env_kwargs)
+    # residual_base "reference": the state carries the reference's action after it
+    return ReferenceInState(env) if cfg.residual_base == "reference" else env
 
 
 def episode_seed(cfg: RacingConfig, epoch: int, episode: int) -> int:

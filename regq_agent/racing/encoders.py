@@ -24,8 +24,10 @@ frozen net's ``features`` and nothing else, so the pixel track computes what it 
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any, Protocol
 
+import gymnasium as gym
 import numpy as np
 import torch
 from numpy.typing import NDArray
@@ -34,12 +36,24 @@ from torch import Tensor, nn
 from regq_agent.networks import Actor
 from regq_agent.racing.config import STATE_DIM
 from regq_agent.racing.features import FeatureNet
+from regq_agent.residual import ReferenceSlice, ResidualActor, is_residual_state
 
 if TYPE_CHECKING:
     from regq_agent.racing.config import RacingConfig
 
-__all__ = ["Encoder", "FeatureStream", "StateEncoder", "encode_dataset", "feature_dtype",
-           "feature_stream", "make_actor", "make_encoder"]
+__all__ = [
+    "Encoder",
+    "FeatureStream",
+    "ReferenceInState",
+    "StateEncoder",
+    "actor_for_state",
+    "encode_dataset",
+    "feature_dtype",
+    "feature_stream",
+    "make_actor",
+    "make_encoder",
+    "make_residual",
+]
 
 
 class FeatureStream(Protocol):
@@ -183,7 +197,7 @@ def feature_dtype(net: Encoder) -> torch.dtype:
 def make_encoder(cfg: RacingConfig) -> Encoder:
     """The run's encoder: ``FeatureNet`` (pixels) or ``StateEncoder`` (state)."""
     if cfg.obs == "state":
-        return StateEncoder(STATE_DIM, cfg.action_dim, cfg.state_history,
+        return StateEncoder(cfg.state_width, cfg.action_dim, cfg.state_history,
                             cfg.state_history_actions)
     return FeatureNet(cfg.action_dim, input_size=cfg.feature_input_size,
                       feature_dim=cfg.feature_dim)
@@ -194,6 +208,54 @@ def make_actor(cfg: RacingConfig) -> Actor:
     state."""
     return Actor(cfg.feature_width, cfg.action_dim, cfg.actor_hidden,
                  siamese=cfg.obs == "pixels", layer_norm=cfg.actor_layer_norm)
+
+
+def make_residual(cfg: RacingConfig, pretrained: Actor) -> ResidualActor:
+    """Method ``residual``'s actor, its residual at zero: around ``pretrained`` (frozen), or
+    with ``residual_base`` "reference" around the reference's action in the state."""
+    base = pretrained if cfg.residual_base == "pretrained" else ReferenceSlice(
+        cfg.feature_width, cfg.action_dim, STATE_DIM)
+    return ResidualActor(base, make_actor(cfg), cfg.residual_bound)
+
+
+def actor_for_state(cfg: RacingConfig, state: Mapping[str, Any]) -> Actor | ResidualActor:
+    """An actor to load ``state`` (an actor's ``state_dict``) into: the run's :func:`make_actor`,
+    or for a residual run's learned actor a :class:`~regq_agent.residual.ResidualActor`
+    (:func:`make_residual`)."""
+    if is_residual_state(state):
+        return make_residual(cfg, make_actor(cfg))
+    return make_actor(cfg)
+
+
+class ReferenceInState(gym.Wrapper[NDArray[np.float32], NDArray[np.float32],
+                                   NDArray[np.float32], NDArray[np.float32]]):
+    """The racing env's state with the reference's action after it: ``(S + d,)`` float32,
+    ``[state, info["reference_action"]]`` at every reset and step (rewards, infos and actions
+    untouched). ``residual_base="reference"`` runs see this observation, so that the residual
+    can refine the reference's action and the replay keeps it beside each state."""
+
+    def __init__(self, env: gym.Env[Any, Any]) -> None:
+        super().__init__(env)
+        space = env.observation_space
+        d = env.action_space.shape[0]  # type: ignore[index]
+        assert isinstance(space, gym.spaces.Box) and len(space.shape) == 1, space
+        self.observation_space = gym.spaces.Box(
+            np.concatenate([space.low, -np.ones(d, np.float32)]),
+            np.concatenate([space.high, np.ones(d, np.float32)]), dtype=np.float32)
+
+    @staticmethod
+    def _with_reference(obs: NDArray[Any], info: dict[str, Any]) -> NDArray[np.float32]:
+        return np.concatenate([obs, info["reference_action"]]).astype(np.float32)
+
+    def reset(self, **kwargs: Any) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        """The env's reset, the reference's action appended to the state."""
+        obs, info = self.env.reset(**kwargs)
+        return self._with_reference(obs, info), info
+
+    def step(self, action: Any) -> tuple[NDArray[np.float32], Any, bool, bool, dict[str, Any]]:
+        """The env's step, the reference's action appended to the state."""
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return self._with_reference(obs, info), reward, terminated, truncated, info
 
 
 def encode_dataset(net: Encoder, data: dict[str, NDArray[Any]]) -> Tensor:

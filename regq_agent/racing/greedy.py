@@ -27,7 +27,7 @@ from __future__ import annotations
 import copy
 import math
 import time
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -44,7 +44,10 @@ from regq_agent.critics import step_discount
 from regq_agent.networks import Actor, Critic
 from regq_agent.precision import resolve_device, set_precision
 from regq_agent.provenance import run_record
-from regq_agent.racing.config import RacingConfig, check_compatible, from_dict, to_dict
+from regq_agent.racing.actors import EnvPool
+from regq_agent.racing.compat import check_compatible
+from regq_agent.racing.config import RacingConfig, from_dict, to_dict
+from regq_agent.racing.curve import curve_file, due_points, evaluate_points
 from regq_agent.racing.data import (
     LabelledDataset,
     LockstepActor,
@@ -60,7 +63,13 @@ from regq_agent.racing.data import (
     save_dataset,
     steering_noise,
 )
-from regq_agent.racing.encoders import encode_dataset, feature_dtype, make_actor, make_encoder
+from regq_agent.racing.encoders import (
+    encode_dataset,
+    feature_dtype,
+    make_actor,
+    make_encoder,
+    make_residual,
+)
 from regq_agent.racing.evaluate import EVALUATION_FILE, evaluate_run
 from regq_agent.racing.replay import FeatureReplayBuffer
 from regq_agent.racing.results import (
@@ -70,6 +79,7 @@ from regq_agent.racing.results import (
     summarise,
     write_results,
 )
+from regq_agent.racing.run_state import RunState
 from regq_agent.racing.supervised import (
     DATASET_FEATURES,
     dataset_features,
@@ -86,6 +96,7 @@ from regq_agent.racing.updates import (
     update_critic,
 )
 from regq_agent.report import write_report
+from regq_agent.residual import ResidualActor, is_residual_state
 from regq_agent.runlock import hold_run
 from regq_envs.atomic import atomic_write, write_csv, write_json
 from regq_envs.racing.evaluation import EVALUATION_SEED
@@ -98,7 +109,6 @@ __all__ = [  # re-exported from racing.data, racing.results and racing.updates
     "steering_noise", "summarise", "train", "update_actor", "update_critic",
 ]
 
-STAGES = ("start", "baseline", "dataset", "features", "pretrain")
 DATASET = "dataset.npz"
 DIAG_BATCH = 1024  # replay rows the per-epoch diagnostics are measured on
 
@@ -122,44 +132,6 @@ def measure_epoch(cfg: RacingConfig, epoch: int, actor: Actor, critic: Critic,
 # ----------------------------------------------------------------------------------------------
 # the whole run
 # ----------------------------------------------------------------------------------------------
-@dataclass
-class RunState:
-    """What a run has done so far; saved in every checkpoint (as a plain dict)."""
-
-    stage: str = "start"  #: the last finished stage of STAGES, or "epochs"
-    epoch: int = 0  #: the next epoch to run
-    bot: list[dict[str, Any]] = field(default_factory=list)  #: the bot's episodes (rows)
-    tests: list[dict[str, Any]] = field(default_factory=list)  #: every test episode (rows)
-    timings: dict[str, float] = field(default_factory=dict)  #: wall-clock per stage, s
-    stage_info: dict[str, Any] = field(default_factory=dict)  #: losses of the stages
-    log: list[dict[str, Any]] = field(default_factory=list)  #: one entry per finished epoch
-    tested_epoch: int | None = None  #: the epoch whose test episodes are in the buffer
-    rounds: dict[int, dict[str, Any]] = field(default_factory=dict)  #: TestRound stats
-    diagnostics: list[dict[str, Any]] = field(default_factory=list)  #: diagnostics.csv rows
-    q_curves: list[dict[str, Any]] = field(default_factory=list)  #: critic_q.csv rows
-    probe_states: dict[str, Tensor] | None = None  #: the Q(x, a) plot's fixed states
-    explore_samples: int = 0  #: env steps of the exploration episodes
-    dataset_in_replay: int | None = None  #: dataset transitions put in the replay, if any
-    best_epoch: int | None = None  #: rl_keep_best: the epoch whose tested actor is kept
-    best_mean: float | None = None  #: rl_keep_best: that epoch's mean test reward
-    #: the epoch in progress once its critic phase is done: its log entry so far
-    partial_epoch: dict[str, Any] | None = None
-
-    def done(self, stage: str) -> bool:
-        """Whether ``stage`` (one of STAGES) has finished."""
-        return self.stage == "epochs" or STAGES.index(self.stage) >= STAGES.index(stage)
-
-    def to_dict(self) -> dict[str, Any]:
-        """The fields as a plain dict (what a checkpoint can hold)."""
-        return {f.name: getattr(self, f.name) for f in fields(self)}
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> RunState:
-        """From :meth:`to_dict` (older checkpoints' missing fields get their defaults)."""
-        names = {f.name for f in fields(cls)}
-        return cls(**{k: v for k, v in data.items() if k in names})
-
-
 class Run:
     """A run folder with its networks, optimisers, replay buffer, random stream and state."""
 
@@ -193,6 +165,8 @@ class Run:
         self.net.load_state_dict(ck["featnet"])
         if self.state.done("features"):
             self.net.freeze()
+        if is_residual_state(ck["actor"]):
+            self.start_residual()
         self.actor.load_state_dict(ck["actor"])
         self._start_acting(ck.get("acting_actor") if same_run else None)
         if same_run:
@@ -220,6 +194,16 @@ class Run:
         self.acting = self.actor if self.cfg.rl_soft_update >= 1 else copy.deepcopy(self.actor)
         if self.acting is not self.actor and saved is not None:
             self.acting.load_state_dict(saved)
+
+    def start_residual(self) -> None:
+        """Method ``residual``: a :class:`~regq_agent.residual.ResidualActor` whose residual
+        starts at zero, around the actor as it is now (the pretrained one) or the reference's
+        action (``residual_base``), with an optimiser that moves only the residual."""
+        cfg, device = self.cfg, next(self.actor.parameters()).device
+        self.actor = set_precision(  # type: ignore[assignment]
+            make_residual(cfg, self.actor).to(device), cfg.precision)
+        self.actor_opt = torch.optim.Adam(self.actor.trainable(), lr=cfg.actor_lr, fused=True)
+        self._start_acting()
 
     def start_proposer(self, saved: dict[str, Tensor] | None = None) -> None:
         """Method ``ibrl``: freeze a copy of the actor as it is now (the pretrained one) as
@@ -343,16 +327,29 @@ def _train(cfg: RacingConfig, out: Path, resume: bool, init_from: Path | None) -
     dataset = data or dataset_features(cfg, run.net, out, init_from)
     if cfg.method == "ibrl" and run.proposer is None:
         run.start_proposer()  # before any RL update: the pretrained actor
+    if cfg.method == "residual" and not isinstance(run.actor, ResidualActor):
+        run.start_residual()  # before any RL update: its actions are the pretrained actor's
     if cfg.recipe().tau < 1 and run.targets is None:
         run.start_targets()
 
     # ---- 5. greedy epochs: test episodes -> critic updates -> actor updates
     envs = [make_env(cfg) for _ in range(cfg.n_testing_episodes + cfg.explore_episodes)]
-    for epoch in range(run.state.epoch, cfg.epochs + 1):
-        mean = run_epoch(run, envs, dataset, epoch)
-        summary = run.publish()
-        tqdm.write(f"epoch {epoch}: mean test reward {mean:.0f} "
-                   f"({100 * mean / summary['bot_mean_return']:.1f}% of the {cfg.reference})")
+    pool = EnvPool() if cfg.curve_samples else None  # the curve points' envs and bot episodes
+    try:
+        for epoch in range(run.state.epoch, cfg.epochs + 1):
+            mean = run_epoch(run, envs, dataset, epoch)
+            summary = run.publish()
+            tqdm.write(f"epoch {epoch}: mean test reward {mean:.0f} "
+                       f"({100 * mean / summary['bot_mean_return']:.1f}% of the "
+                       f"{cfg.reference})")
+            done = [m for m in cfg.curve_samples if (out / curve_file(m)).exists()]
+            if due := due_points(cfg, epoch, done):  # learning-curve points (not in the paper)
+                t0 = time.perf_counter()
+                evaluate_points(out, cfg, due, pool)
+                run.timed("curve", t0)
+    finally:
+        if pool is not None:
+            pool.close()
     summary = run.publish()
     # ---- 6. (not in Algorithm 1) the fixed evaluation set: starts spread along the lap
     if cfg.eval_episodes and not (out / EVALUATION_FILE).exists():
@@ -483,6 +480,9 @@ def run_epoch(run: Run, envs: list[gym.Env], dataset: LabelledDataset, epoch: in
                                   run.gen, dataset, run.acting, epoch * cfg.n_gd_update_actor,
                                   run.targets))
         entry["actor_s"] = time.perf_counter() - t2
+        if isinstance(run.acting, ResidualActor):  # how far the residual has moved
+            b = run.buffer.sample(DIAG_BATCH, torch.Generator().manual_seed(cfg.seed))
+            entry["residual_abs"] = run.acting.mean_abs_residual(b.feat, b.prev_feat)
     st.partial_epoch = None
     st.log.append(entry)
     row = measure_epoch(cfg, epoch, run.acting, run.critic, run.buffer, dataset, round_)

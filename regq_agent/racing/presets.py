@@ -134,8 +134,13 @@ _SMOKE = RacingConfig(
 STATE_DEFAULTS: dict[str, object] = {"actor_hidden": (256, 256), "critic_hidden": (256, 256),
                                      "finetune_epochs": 0}
 
-# The state track: the main job's method on the env's state vector.
-_STATE = _CPU_V1.replace(preset="state", obs="state", **STATE_DEFAULTS)
+# The state track: the main job's method on the env's state vector, with the state track's
+# budget: 14 epochs, so that the rounds the updates read hold 14 x 5 x 3000 = 210,000 samples
+# (the first round count past 200k; a round is 5 episodes of the racing protocol), and
+# learning-curve points on the fixed evaluation set once 25k, 50k, 100k and 200k samples are
+# learned from (at 30k, 60k, 105k and 210k: the ends of rounds 2, 4, 7 and 14).
+_STATE = _CPU_V1.replace(preset="state", obs="state", epochs=14,
+                         curve_samples=(25_000, 50_000, 100_000, 200_000), **STATE_DEFAULTS)
 # A first look at the state track: smoke's sizes (its 64 x 64 widths kept: it is a smoke).
 _STATE_SMOKE = _SMOKE.replace(preset="state_smoke", obs="state", finetune_epochs=0)
 

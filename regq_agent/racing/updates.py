@@ -344,7 +344,7 @@ def _actor_objective(cfg: RacingConfig, q_pi: Tensor, q_ref: Tensor, weight: Ten
         return qfilter_actor_loss(q_pi, q_ref, pi, ref,
                                   cfg.alpha if rec.bc_weight is None else rec.bc_weight,
                                   rec.rl_weight)
-    return -q_pi.mean()  # ibrl: the RL actor maximises Q alone
+    return -q_pi.mean()  # ibrl, residual: the RL actor (the residual) maximises Q alone
 
 
 def update_actor(

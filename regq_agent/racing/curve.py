@@ -1,0 +1,92 @@
+"""Learning curves from one trial: the acting actor on the fixed evaluation set at the config's
+``curve_samples``.
+
+The epoch loop (:mod:`regq_agent.racing.greedy`) calls :func:`due_points` after each epoch and
+:func:`evaluate_points` where some are due: a point ``N`` is due once the samples the actor
+has learned from (the test and exploration steps of the rounds its updates read,
+``min(epoch + 1, epochs) * per_round``) first reach ``N``. Each point's evaluation is
+:func:`~regq_agent.racing.evaluate.evaluate_run` on the checkpoint just written, saved as
+``curve_<N>.json`` with ``curve_point`` N beside the exact ``samples``; ``curve.csv`` has one
+row per point (the means over the set's episodes, in % of the default bot). Points already
+saved are not evaluated again on ``--resume``.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from regq_agent.racing.actors import EnvPool
+from regq_agent.racing.config import RacingConfig
+from regq_agent.racing.evaluate import evaluate_run
+from regq_envs.atomic import write_csv, write_json
+from regq_envs.racing.evaluation import EVALUATION_EPISODES, EVALUATION_SEED
+
+__all__ = ["CURVE_COLUMNS", "CURVE_FILE", "curve_file", "curve_rows", "due_points",
+           "evaluate_points", "samples_learned"]
+
+CURVE_FILE = "curve.csv"
+#: ``curve.csv``'s columns: the point, the exact samples, and per actor the mean % of the bot.
+CURVE_COLUMNS = ("curve_point", "samples", "episodes", "actor_pct_bot", "pretrained_pct_bot",
+                 "reference_pct_bot", "gain_vs_reference", "gain_vs_pretrained", "actor_sha256")
+
+
+def curve_file(point: int) -> str:
+    """The file name of curve point ``point`` (samples) in the run folder."""
+    return f"curve_{point}.json"
+
+
+def samples_learned(cfg: RacingConfig, epoch: int) -> int:
+    """The env samples the acting actor has learned from once ``epoch`` has finished: the
+    steps of test rounds 0 .. epoch (the last round, ``epoch == epochs``, adds none: no
+    update reads it)."""
+    per_round = (cfg.n_testing_episodes + cfg.explore_episodes) * cfg.l_testing_episodes
+    return min(epoch + 1, cfg.epochs) * per_round
+
+
+def due_points(cfg: RacingConfig, epoch: int, done: Sequence[int]) -> list[int]:
+    """The curve points reached by the end of ``epoch`` and not yet in ``done``."""
+    learned = samples_learned(cfg, epoch)
+    return [m for m in cfg.curve_samples if m not in done and learned >= m]
+
+
+def evaluate_points(out: Path, cfg: RacingConfig, points: Sequence[int],
+                    pool: EnvPool | None = None) -> None:
+    """Drive ``out``'s checkpoint (its acting actor) on the fixed set once, and save it as
+    each of ``points``; then rewrite ``curve.csv``."""
+    episodes = cfg.eval_episodes or EVALUATION_EPISODES
+    result = evaluate_run(out, episodes, EVALUATION_SEED, threads=cfg.torch_threads, pool=pool,
+                          out_name=curve_file(points[0]))
+    for m in points:
+        write_json(out / curve_file(m), {**result, "curve_point": m})
+    write_csv(out / CURVE_FILE, CURVE_COLUMNS, curve_rows(out))
+
+
+def _mean(values: Any) -> float | None:
+    return None if values is None else round(float(np.mean(values)), 3)
+
+
+def curve_rows(out: Path) -> list[dict[str, Any]]:
+    """``curve.csv``'s rows from the run's ``curve_<N>.json`` files, by point."""
+    rows = []
+    for path in out.glob("curve_*.json"):
+        ev = json.loads(path.read_text())
+        bot = np.asarray(ev["returns"]["bot"], dtype=float)
+
+        def pct(name: str, ev: dict[str, Any] = ev, bot: Any = bot) -> Any:
+            r = ev["returns"].get(name)
+            return None if r is None else 100.0 * np.asarray(r, dtype=float) / bot
+
+        actor, pre, ref = pct("actor"), pct("pretrained"), pct("reference")
+        rows.append({
+            "curve_point": ev["curve_point"], "samples": ev["samples"],
+            "episodes": len(bot), "actor_pct_bot": _mean(actor),
+            "pretrained_pct_bot": _mean(pre), "reference_pct_bot": _mean(ref),
+            "gain_vs_reference": _mean(None if ref is None else actor - ref),
+            "gain_vs_pretrained": _mean(None if pre is None else actor - pre),
+            "actor_sha256": ev.get("actor_sha256")})
+    return sorted(rows, key=lambda r: r["curve_point"])
