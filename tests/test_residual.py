@@ -167,6 +167,10 @@ def test_a_run_with_curve_points_evaluates_each_once_at_its_samples(tmp_path):
     final = json.loads((out / "evaluation.json").read_text())
     last = json.loads((out / "curve_60.json").read_text())
     assert last["returns"]["actor"] == final["returns"]["actor"]  # the same, final, actor
+    # the pretrained actor drove once; the final evaluation read the last point's final actor
+    assert any(n.startswith("pretrained: the pretrained records of") for n in last["notes"])
+    assert any(n.startswith("actor: the actor records of") for n in final["notes"])
+    assert final["returns"]["pretrained"] == first["returns"]["pretrained"]
 
 
 def test_the_reference_in_the_state_is_the_infos_and_leaves_the_rest_alone():

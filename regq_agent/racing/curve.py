@@ -8,7 +8,8 @@ has learned from (the test and exploration steps of the rounds its updates read,
 :func:`~regq_agent.racing.evaluate.evaluate_run` on the checkpoint just written, saved as
 ``curve_<N>.json`` with ``curve_point`` N beside the exact ``samples``; ``curve.csv`` has one
 row per point (the means over the set's episodes, in % of the default bot). Points already
-saved are not evaluated again on ``--resume``.
+saved are not evaluated again on ``--resume``, and an actor that an earlier point drove (the
+pretrained one) is read back from that point's file instead of driving again.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from regq_envs.atomic import write_csv, write_json
 from regq_envs.racing.evaluation import EVALUATION_EPISODES, EVALUATION_SEED
 
 __all__ = ["CURVE_COLUMNS", "CURVE_FILE", "curve_file", "curve_rows", "due_points",
-           "evaluate_points", "samples_learned"]
+           "evaluate_points", "samples_learned", "written"]
 
 CURVE_FILE = "curve.csv"
 #: ``curve.csv``'s columns: the point, the exact samples, and per actor the mean % of the bot.
@@ -60,10 +61,17 @@ def evaluate_points(out: Path, cfg: RacingConfig, points: Sequence[int],
     each of ``points``; then rewrite ``curve.csv``."""
     episodes = cfg.eval_episodes or EVALUATION_EPISODES
     result = evaluate_run(out, episodes, EVALUATION_SEED, threads=cfg.torch_threads, pool=pool,
-                          out_name=curve_file(points[0]))
+                          out_name=curve_file(points[0]), reuse=written(out, cfg))
     for m in points:
         write_json(out / curve_file(m), {**result, "curve_point": m})
     write_csv(out / CURVE_FILE, CURVE_COLUMNS, curve_rows(out))
+
+
+def written(out: Path, cfg: RacingConfig) -> list[Path]:
+    """The run's curve files written so far, latest point first (what a later evaluation of
+    the same actors may reuse)."""
+    paths = [out / curve_file(m) for m in reversed(cfg.curve_samples)]
+    return [p for p in paths if p.exists()]
 
 
 def _mean(values: Any) -> float | None:

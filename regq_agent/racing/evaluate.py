@@ -110,32 +110,46 @@ ACTORS = ("actor", "pretrained", "reference", "bot")
 
 def _cached_actor_records(path: Path, cfg: RacingConfig, eval_set: Sequence[EvalEpisode],
                           steps: int, track: str | None, threads: int,
-                          fingerprint: str) -> list[EpisodeRecord] | None:
-    """The ``actor`` records of the evaluation file ``path`` (a seed's shared pretrained
-    actor, evaluated before its trials), or ``None`` unless that actor had ``fingerprint``
+                          fingerprint: str, role: str = "actor") -> list[EpisodeRecord] | None:
+    """The ``role`` records (``actor`` or ``pretrained``) of the evaluation file ``path`` (a
+    seed's shared pretrained actor, evaluated before its trials, or an earlier evaluation of
+    the same run), or ``None`` unless that actor had ``fingerprint``
     (:func:`actor_fingerprint`) and drove the same episodes on the same env (id, reference,
     control, track), steps and torch threads: the same actor there gives the same returns bit
     for bit, so it need not drive again."""
     if not path.exists():
         return None
     ev = json.loads(path.read_text())
-    if ev.get("format") != EVALUATION_FORMAT or ev["returns"].get("actor") is None:
+    if ev.get("format") != EVALUATION_FORMAT or ev["returns"].get(role) is None:
         return None
     want = {"env_id": getattr(cfg, "env_id", None),
             "reference": str(getattr(cfg, "reference", "bot")),
             "control": str(getattr(cfg, "control", "steer")), "track": str(track or cfg.track),
-            "steps": steps, "torch_threads": threads, "actor_sha256": fingerprint}
+            "steps": steps, "torch_threads": threads, f"{role}_sha256": fingerprint}
     if any(ev.get(k) != v for k, v in want.items()) or ev["set"]["seeds"] != [
             e.seed for e in eval_set] or ev["set"]["start_progress"] != [
             e.options["start_progress"] for e in eval_set]:
         return None
     n = len(ev["set"]["seeds"])
-    causes = (ev.get("recovery_causes") or {}).get("actor") or [None] * n  # older files lack them
+    causes = (ev.get("recovery_causes") or {}).get(role) or [None] * n  # older files lack them
     return [EpisodeRecord(seed=s, total_reward=r, steps=steps, laps=laps, recoveries=rec,
                           recovery_causes=c)
-            for s, r, laps, rec, c in zip(ev["set"]["seeds"], ev["returns"]["actor"],
-                                          ev["laps"]["actor"], ev["recoveries"]["actor"],
+            for s, r, laps, rec, c in zip(ev["set"]["seeds"], ev["returns"][role],
+                                          ev["laps"][role], ev["recoveries"][role],
                                           causes, strict=True)]
+
+
+def _reused(paths: Sequence[Path], role: str, notes: list[str], fingerprint: str,
+            *args: Any) -> list[EpisodeRecord] | None:
+    """The first of ``paths`` whose ``role`` records :func:`_cached_actor_records` takes (the
+    same actor, set, env, steps and threads), with a line in ``notes``; else ``None``."""
+    for path in paths:
+        cached = _cached_actor_records(path, *args, fingerprint, role=role)
+        if cached is not None:
+            notes.append(f"{role}: the {role} records of {path} (same weights, sha256 "
+                         f"{fingerprint[:12]}; same set, env, steps and threads)")
+            return cached
+    return None
 
 
 def _returns(records: Sequence[EpisodeRecord]) -> list[float]:
@@ -196,7 +210,7 @@ def _set_threads(n: int | None) -> int:
 def _pretrained_records(run: Path, final: RunActor, final_sha: str, pre_path: Path | None,
                         final_records: list[EpisodeRecord], eval_set: Sequence[EvalEpisode],
                         steps: int, track: str | None, threads: int, out_name: str,
-                        pool: EnvPool, notes: list[str]
+                        pool: EnvPool, notes: list[str], reuse: Sequence[Path] = ()
                         ) -> tuple[list[EpisodeRecord] | None, str | None]:
     """The pretrained actor's records on the set and its fingerprint (``None``, ``None``
     without one), driving it only where neither the final actor nor the seed's shared
@@ -218,6 +232,9 @@ def _pretrained_records(run: Path, final: RunActor, final_sha: str, pre_path: Pa
     if cached is not None:
         notes.append(f"pretrained: the actor records of {shared} (same weights, sha256 "
                      f"{sha[:12]}; same set, env, steps and threads)")
+        return cached, sha
+    cached = _reused(reuse, "pretrained", notes, sha, cfg, eval_set, steps, track, threads)
+    if cached is not None:
         return cached, sha
     return drive_actor(pretrained, eval_set, steps, track, pool=pool), sha
 
@@ -256,8 +273,8 @@ def evaluate_run(run: Path, episodes: int = EVALUATION_EPISODES, seed: int = EVA
                  steps: int | None = None, track: str | None = None, video: Path | None = None,
                  threads: int | None = None, reps: int = BOOTSTRAP_REPS,
                  bootstrap_seed: int = 0, pool: EnvPool | None = None,
-                 out_name: str = EVALUATION_FILE, method: str | None = None
-                 ) -> dict[str, Any]:
+                 out_name: str = EVALUATION_FILE, method: str | None = None,
+                 reuse: Sequence[Path] = ()) -> dict[str, Any]:
     """Drive ``run``'s actors on the evaluation set and write its ``evaluation.json``.
 
     Args:
@@ -273,6 +290,9 @@ def evaluate_run(run: Path, episodes: int = EVALUATION_EPISODES, seed: int = EVA
         pool: the envs to drive on (default: built for this call).
         out_name: the file's name in the run folder (e.g. one per track).
         method: its rows' label (default: the run's ``method``; ``"pretrained"``: a seed's).
+        reuse: earlier evaluation files of this run (its learning-curve points) whose final or
+            pretrained actor's records are taken where that actor (by fingerprint), the set,
+            env, steps and threads are the same, instead of driving it again (a note says so).
 
     Returns:
         ``evaluation.json``'s content: the run's identity (method, seed, reference, control,
@@ -299,13 +319,15 @@ def evaluate_run(run: Path, episodes: int = EVALUATION_EPISODES, seed: int = EVA
         steps = steps or cfg.l_testing_episodes
         eval_set = evaluation_set(episodes, seed)
         notes: list[str] = []
-        records: dict[str, list[EpisodeRecord] | None] = {
-            "actor": drive_actor(final, eval_set, steps, track, video, pool)}
-        pre_path = pretrained_checkpoint(run, cfg)
         final_sha = actor_fingerprint(final)
+        cached = None if video is not None else _reused(
+            reuse, "actor", notes, final_sha, cfg, eval_set, steps, track, threads)
+        records: dict[str, list[EpisodeRecord] | None] = {
+            "actor": cached or drive_actor(final, eval_set, steps, track, video, pool)}
+        pre_path = pretrained_checkpoint(run, cfg)
         records["pretrained"], pre_sha = _pretrained_records(
             run, final, final_sha, pre_path, records["actor"], eval_set, steps, track, threads,
-            out_name, pool, notes)
+            out_name, pool, notes, reuse)
         records["bot"] = pool.bot(cfg, eval_set, steps, track)
         records["reference"] = pool.reference(cfg, eval_set, steps, track)
         wall_s = round(time.perf_counter() - start, 1)

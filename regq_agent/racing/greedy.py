@@ -47,7 +47,7 @@ from regq_agent.provenance import run_record
 from regq_agent.racing.actors import EnvPool
 from regq_agent.racing.compat import check_compatible
 from regq_agent.racing.config import RacingConfig, from_dict, to_dict
-from regq_agent.racing.curve import curve_file, due_points, evaluate_points
+from regq_agent.racing.curve import curve_file, due_points, evaluate_points, written
 from regq_agent.racing.data import (
     LabelledDataset,
     LockstepActor,
@@ -339,9 +339,8 @@ def _train(cfg: RacingConfig, out: Path, resume: bool, init_from: Path | None) -
         for epoch in range(run.state.epoch, cfg.epochs + 1):
             mean = run_epoch(run, envs, dataset, epoch)
             summary = run.publish()
-            tqdm.write(f"epoch {epoch}: mean test reward {mean:.0f} "
-                       f"({100 * mean / summary['bot_mean_return']:.1f}% of the "
-                       f"{cfg.reference})")
+            pct, ref = 100 * mean / summary["bot_mean_return"], cfg.reference
+            tqdm.write(f"epoch {epoch}: mean test reward {mean:.0f} ({pct:.1f}% of the {ref})")
             done = [m for m in cfg.curve_samples if (out / curve_file(m)).exists()]
             if due := due_points(cfg, epoch, done):  # learning-curve points (not in the paper)
                 t0 = time.perf_counter()
@@ -354,7 +353,8 @@ def _train(cfg: RacingConfig, out: Path, resume: bool, init_from: Path | None) -
     # ---- 6. (not in Algorithm 1) the fixed evaluation set: starts spread along the lap
     if cfg.eval_episodes and not (out / EVALUATION_FILE).exists():
         t0 = time.perf_counter()
-        evaluate_run(out, cfg.eval_episodes, EVALUATION_SEED, threads=cfg.torch_threads)
+        evaluate_run(out, cfg.eval_episodes, EVALUATION_SEED, threads=cfg.torch_threads,
+                     reuse=written(out, cfg))  # the last curve point's actors, if the same
         run.timed("evaluation", t0)
         summary = run.publish()
     write_json(out / "done.json", {"epochs_tested": summary["epochs_tested"],
