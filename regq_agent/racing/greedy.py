@@ -334,7 +334,7 @@ def _train(cfg: RacingConfig, out: Path, resume: bool, init_from: Path | None) -
 
     # ---- 5. greedy epochs: test episodes -> critic updates -> actor updates
     envs = [make_env(cfg) for _ in range(cfg.n_testing_episodes + cfg.explore_episodes)]
-    pool = EnvPool() if cfg.curve_samples else None  # the curve points' envs and bot episodes
+    pool = EnvPool()  # the curve points' and the evaluation set's envs and bot episodes
     try:
         for epoch in range(run.state.epoch, cfg.epochs + 1):
             mean = run_epoch(run, envs, dataset, epoch)
@@ -346,17 +346,16 @@ def _train(cfg: RacingConfig, out: Path, resume: bool, init_from: Path | None) -
                 t0 = time.perf_counter()
                 evaluate_points(out, cfg, due, pool)
                 run.timed("curve", t0)
-    finally:
-        if pool is not None:
-            pool.close()
-    summary = run.publish()
-    # ---- 6. (not in Algorithm 1) the fixed evaluation set: starts spread along the lap
-    if cfg.eval_episodes and not (out / EVALUATION_FILE).exists():
-        t0 = time.perf_counter()
-        evaluate_run(out, cfg.eval_episodes, EVALUATION_SEED, threads=cfg.torch_threads,
-                     reuse=written(out, cfg))  # the last curve point's actors, if the same
-        run.timed("evaluation", t0)
         summary = run.publish()
+        # ---- 6. (not in Algorithm 1) the fixed evaluation set: starts spread along the lap
+        if cfg.eval_episodes and not (out / EVALUATION_FILE).exists():
+            t0 = time.perf_counter()
+            evaluate_run(out, cfg.eval_episodes, EVALUATION_SEED, threads=cfg.torch_threads,
+                         pool=pool, reuse=written(out, cfg))  # the last curve point's actors
+            run.timed("evaluation", t0)
+            summary = run.publish()
+    finally:
+        pool.close()
     write_json(out / "done.json", {"epochs_tested": summary["epochs_tested"],
                                    "samples": summary["samples"]})
     write_report(out, videos=cfg.report_videos)
