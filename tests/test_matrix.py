@@ -124,6 +124,19 @@ def test_a_committed_start_without_its_checkpoint_is_not_made_again(tmp_path, mo
         mx.committed_start(dest / "seed0" / "pretrained")
 
 
+def test_a_state_start_is_committed_and_reused_on_a_new_machine(tmp_path, monkeypatch):
+    cfg = TINY.replace(seed=0, obs="state", epochs=1, eval_episodes=0)
+    dest = tmp_path / "results" / "novice-steer_pedals-state"
+    first = tmp_path / "runs" / "novice-steer_pedals-state"
+    sha = mx._pretrained_stage(cfg, first, ("default",), 1, 0, 15, dest)
+    committed = dest / "seed0" / "pretrained" / mx.STATE_START_FILE
+    assert committed.stat().st_size < 2_000_000  # small enough to commit
+    monkeypatch.setattr("regq_agent.racing.greedy.train",
+                        lambda *a, **k: pytest.fail("a committed start was made again"))
+    fresh = tmp_path / "new_machine" / "novice-steer_pedals-state"  # no runs folder
+    assert mx._pretrained_stage(cfg, fresh, ("default",), 1, 0, 15, dest) == sha
+
+
 @pytest.mark.slow
 def test_the_sac_floor_trains_on_the_trials_env_and_is_evaluated_beside_them(tmp_path):
     pytest.importorskip("stable_baselines3")

@@ -61,6 +61,7 @@ from pathlib import Path
 from typing import Any
 
 from regq_agent.checkpoint import CHECKPOINT
+from regq_agent.checkpoint import PRETRAINED as PRETRAINED_FILE
 from regq_agent.cli import Parser, UsageError, invoked_as
 from regq_agent.experiments import compare
 from regq_agent.experiments import sweep as sw
@@ -206,6 +207,8 @@ def _pretrained_stage(cfg: RacingConfig, cell: Path, tracks: tuple[str, ...], ep
     pre_dest = dest_cell / f"seed{cfg.seed}" / PRETRAINED
     with hold_run(cell / f"seed{cfg.seed}", wait=True):  # one pretraining per seed
         committed = committed_start(pre_dest)
+        if cfg.obs == "state" and committed is not None:
+            _restore_state_start(pre_dest, pre)
         if committed is not None and not sw._pretrained(cell, cfg.seed):
             raise UsageError(f"{pre_dest}: seed {cfg.seed}'s start {committed} exists, but its "
                              f"checkpoint is not in {pre}: copy that pretrained folder there. "
@@ -222,7 +225,24 @@ def _pretrained_stage(cfg: RacingConfig, cell: Path, tracks: tuple[str, ...], ep
         evaluate_trial(str(pre), tracks, episodes, eval_seed, eval_steps, PRETRAINED,
                        cfg.torch_threads)
         _copy_small_files(pre, pre_dest)
+        if cfg.obs == "state":  # a state start is small (about 0.6 MB): it is committed too
+            shutil.copy2(pre / CHECKPOINT, pre_dest / STATE_START_FILE)
     return sha
+
+
+#: The committed checkpoint of a state-track start, beside its small files.
+STATE_START_FILE = "start.pt"
+
+
+def _restore_state_start(pre_dest: Path, pre: Path) -> None:
+    """Put a committed state-track start (``pre_dest/start.pt``) in the seed's pretrained
+    folder ``pre`` where that has no checkpoint (a new machine), so that it is reused and not
+    made again; its hash is checked against the committed one after."""
+    source = pre_dest / STATE_START_FILE
+    if source.exists() and not (pre / CHECKPOINT).exists():
+        pre.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(source, pre / CHECKPOINT)
+        shutil.copy2(source, pre / PRETRAINED_FILE)
 
 
 def _check_start(run: Path, start: str) -> None:
