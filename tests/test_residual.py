@@ -78,6 +78,7 @@ def test_the_residual_recipe_is_td3s():
     assert RacingConfig(method="residual").recipe() == rec
 
 
+@pytest.mark.slow
 def test_a_residual_run_keeps_its_base_frozen_and_deploys_alone(tmp_path):
     from regq_agent.racing.greedy import train
 
