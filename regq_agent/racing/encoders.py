@@ -47,7 +47,6 @@ __all__ = [
     "ReferenceInState",
     "StateEncoder",
     "actor_for_state",
-    "encode_dataset",
     "feature_dtype",
     "feature_stream",
     "make_actor",
@@ -256,13 +255,3 @@ class ReferenceInState(gym.Wrapper[NDArray[np.float32], NDArray[np.float32],
         """The env's step, the reference's action appended to the state."""
         obs, reward, terminated, truncated, info = self.env.step(action)
         return self._with_reference(obs, info), reward, terminated, truncated, info
-
-
-def encode_dataset(net: Encoder, data: dict[str, NDArray[Any]]) -> Tensor:
-    """The features of a recorded dataset (:func:`~regq_agent.racing.data.collect_dataset`'s
-    ``frames``, state vectors on the state track), ``(N, F)`` float32."""
-    if isinstance(net, StateEncoder):
-        return net.encode_sequence(data["frames"], data["actions"], data["is_first"])
-    from regq_agent.racing.supervised import compute_features
-
-    return compute_features(net, data["frames"])

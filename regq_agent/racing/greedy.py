@@ -64,7 +64,6 @@ from regq_agent.racing.data import (
     steering_noise,
 )
 from regq_agent.racing.encoders import (
-    encode_dataset,
     feature_dtype,
     make_actor,
     make_encoder,
@@ -83,6 +82,7 @@ from regq_agent.racing.run_state import RunState
 from regq_agent.racing.supervised import (
     DATASET_FEATURES,
     dataset_features,
+    encode_dataset,
     finetune_features,
     pretrain_actor,
 )

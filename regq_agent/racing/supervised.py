@@ -23,7 +23,7 @@ from regq_agent.racing.data import (
     previous_index,
     save_dataset,
 )
-from regq_agent.racing.encoders import Encoder, encode_dataset, feature_dtype
+from regq_agent.racing.encoders import Encoder, StateEncoder, feature_dtype
 from regq_agent.racing.features import FeatureNet
 
 #: The run folder's cache of the supervised dataset's frozen features, for the RL stage.
@@ -128,3 +128,11 @@ def dataset_features(cfg: RacingConfig, net: Encoder, out: Path,
     dataset = LabelledDataset.build(encode_dataset(net, data), data, feature_dtype(net))
     save_dataset(dataset, out / DATASET_FEATURES)
     return dataset
+
+
+def encode_dataset(net: Encoder, data: dict[str, NDArray[Any]]) -> Tensor:
+    """The features of a recorded dataset (:func:`~regq_agent.racing.data.collect_dataset`'s
+    ``frames``, state vectors on the state track), ``(N, F)`` float32."""
+    if isinstance(net, StateEncoder):
+        return net.encode_sequence(data["frames"], data["actions"], data["is_first"])
+    return compute_features(net, data["frames"])
