@@ -28,6 +28,7 @@ nav:
   - Results:
       - results/index.md
       - The benchmark: results/benchmark.md
+      - The state track, a first look: results/state-track.md
       - Evaluation protocol and noise floor: results/evaluation-protocol.md
       - Graded references (measured): results/graded-references.md
       - Peer recipes: results/peer-recipes.md
