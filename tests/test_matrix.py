@@ -43,8 +43,9 @@ def test_a_tiny_matrix_runs_evaluates_copies_and_tabulates_then_skips_what_is_do
     regq = next(r for r in table if r["method"] == "regq")
     assert regq["reference"] == "novice" and regq["control"] == "steer_pedals"
     assert regq["gain_vs_pretrained"] != "" and regq["gain_vs_dagger"] != ""
-    assert float(regq["gain_vs_dagger_lo"]) <= float(regq["gain_vs_dagger"]) <= float(
-        regq["gain_vs_dagger_hi"])
+    # one seed is one value: no interval over seeds, and the row says so
+    assert regq["interval"] == "one seed: no interval"
+    assert regq["gain_vs_dagger_lo"] == regq["gain_vs_dagger_hi"] == ""
     assert results.with_name("bench_novice-steer_pedals.png").exists()
 
     # a second call trains and drives nothing: every trial and evaluation is done
