@@ -24,6 +24,7 @@ import numpy as np
 from regq_agent.racing.actors import EnvPool
 from regq_agent.racing.config import RacingConfig
 from regq_agent.racing.evaluate import evaluate_run
+from regq_agent.stats import paired_gain, pct_of
 from regq_envs.atomic import write_csv, write_json
 from regq_envs.racing.evaluation import EVALUATION_EPISODES, EVALUATION_SEED
 
@@ -83,18 +84,21 @@ def curve_rows(out: Path) -> list[dict[str, Any]]:
     rows = []
     for path in out.glob("curve_*.json"):
         ev = json.loads(path.read_text())
-        bot = np.asarray(ev["returns"]["bot"], dtype=float)
+        returns, bot = ev["returns"], ev["returns"]["bot"]
 
-        def pct(name: str, ev: dict[str, Any] = ev, bot: Any = bot) -> Any:
-            r = ev["returns"].get(name)
-            return None if r is None else 100.0 * np.asarray(r, dtype=float) / bot
+        def pct(name: str, returns: dict[str, Any] = returns, bot: Any = bot) -> Any:
+            return None if returns.get(name) is None else pct_of([returns[name]], bot)
 
-        actor, pre, ref = pct("actor"), pct("pretrained"), pct("reference")
+        def gain(name: str, returns: dict[str, Any] = returns, bot: Any = bot) -> Any:
+            return None if returns.get(name) is None else paired_gain(
+                [returns["actor"]], [returns[name]], bot)
+
         rows.append({
             "curve_point": ev["curve_point"], "samples": ev["samples"],
-            "episodes": len(bot), "actor_pct_bot": _mean(actor),
-            "pretrained_pct_bot": _mean(pre), "reference_pct_bot": _mean(ref),
-            "gain_vs_reference": _mean(None if ref is None else actor - ref),
-            "gain_vs_pretrained": _mean(None if pre is None else actor - pre),
+            "episodes": len(bot), "actor_pct_bot": _mean(pct("actor")),
+            "pretrained_pct_bot": _mean(pct("pretrained")),
+            "reference_pct_bot": _mean(pct("reference")),
+            "gain_vs_reference": _mean(gain("reference")),
+            "gain_vs_pretrained": _mean(gain("pretrained")),
             "actor_sha256": ev.get("actor_sha256")})
     return sorted(rows, key=lambda r: r["curve_point"])
