@@ -42,6 +42,13 @@ of its paper (:data:`RECIPES`, :func:`recipe`):
   TD3's (Fujimoto, van Hoof and Meger 2018), on the executed action: twin critics with the
   min target, target networks (tau 0.005), target-policy smoothing (std 0.2 clipped at 0.5),
   one actor step per 2 critic steps and exploration noise of std 0.1 while collecting data.
+* ``sac``: Haarnoja et al., "Soft Actor-Critic", ICML 2018 (:mod:`regq_agent.sac`): from
+  scratch (no pretraining), on reward alone (the labels are never read). Recipe:
+  Stable-Baselines3's defaults: twin critics with the min in the target and the actor's
+  objective, target critics (tau 0.005), no target actor, the entropy temperature learned
+  towards ``-d`` from 1.0, Adam lr 3e-4 for all three, gamma 0.99 per step, one critic, actor
+  and temperature step per sample collected, and actions drawn from the policy while
+  collecting. Always this recipe (``peer_recipe`` does not apply).
 
 Shapes: ``B`` batch, ``d`` action dimensions; ``q_*`` are ``(B,)``, actions ``(B, d)``.
 
@@ -65,7 +72,7 @@ __all__ = ["CRITIC_TARGETS", "METHODS", "PEER_RECIPES", "RECIPES", "VARIANTS", "
            "smoothed_action", "td3bc_actor_loss"]
 
 #: The learning rules a racing run can use (``--method``); ``regq`` is the paper's eq. (4).
-METHODS = ("regq", "dagger", "td3bc", "qfilter", "ibrl", "residual")
+METHODS = ("regq", "dagger", "td3bc", "qfilter", "ibrl", "residual", "sac")
 #: ``peer_recipe``: each method's published critic and rules, or the paper's critic for all.
 PEER_RECIPES = ("published", "shared")
 #: How an ensemble's TD target is formed: ``single`` (member k's own Q at the next state, the
@@ -98,6 +105,10 @@ class Recipe:
     rl_weight: float = 1.0  #: weight of ``-mean Q`` in the actor loss (Q-filter's lambda_1)
     bc_weight: float | None = None  #: Q-filter's BC weight on a mean (``None``: alpha)
     boundary: bool = True  #: the paper's boundary samples, where the config has them on
+    stochastic: bool = False  #: SAC: a Gaussian actor, sampled while collecting, entropy terms
+    lr: float | None = None  #: Adam lr of every network (``None``: the config's)
+    gamma: float | None = None  #: discount per env step (``None``: the config's)
+    updates_per_sample: float | None = None  #: steps per sample (``None``: the config's counts)
 
 
 #: The published recipes (the module docstring gives each one's source). None has the paper's
@@ -110,21 +121,25 @@ RECIPES: dict[str, Recipe] = {
     "qfilter": Recipe(tau=0.05, rl_weight=1e-3, bc_weight=1.0, boundary=False),
     "residual": Recipe(ensemble=2, target="min_pair", tau=0.005, policy_noise=0.2,
                        noise_clip=0.5, actor_every=2, explore_std=0.1, boundary=False),
+    "sac": Recipe(ensemble=2, target="min_pair", tau=0.005, actor_q="min", boundary=False,
+                  stochastic=True, lr=3e-4, gamma=0.99, updates_per_sample=1.0),
 }
 
 
 def recipe(method: str, peer_recipe: str, ensemble: int = 1, target: str = "single",
            ibrl_critics: int = 2) -> Recipe:
     """The recipe of ``method``: its published one (``peer_recipe="published"``, for td3bc,
-    ibrl, qfilter and residual; ibrl with ``ibrl_critics`` critics), else the paper's critic
-    with the run's ``critic_ensemble`` and ``critic_target`` (regq and dagger always;
-    ``"shared"``: every method)."""
+    ibrl, qfilter and residual; ibrl with ``ibrl_critics`` critics; sac always), else the
+    paper's critic with the run's ``critic_ensemble`` and ``critic_target`` (regq and dagger
+    always; ``"shared"``: every method but sac)."""
     if method not in METHODS:
         raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
     if peer_recipe not in PEER_RECIPES:
         raise ValueError(f"peer_recipe must be one of {PEER_RECIPES}, got {peer_recipe!r}")
     if isinstance(ibrl_critics, bool) or not isinstance(ibrl_critics, int) or ibrl_critics < 2:
         raise ValueError(f"ibrl_critics must be an int >= 2, got {ibrl_critics!r}")
+    if method == "sac":  # a stochastic actor on reward alone: only its own recipe fits
+        return RECIPES["sac"]
     if peer_recipe == "published" and method == "ibrl":
         return replace(RECIPES["ibrl"], ensemble=ibrl_critics)
     if peer_recipe == "published" and method in RECIPES:

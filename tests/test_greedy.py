@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from regq_agent.checkpoint import CheckpointError, load_checkpoint
-from regq_agent.racing import greedy
+from regq_agent.racing import epoch, greedy
 from regq_agent.racing.greedy import CHECKPOINT, previous_index, train
 from regq_agent.run import main
 from tests.conftest import TINY
@@ -52,7 +52,7 @@ def test_killed_run_resumes_to_the_same_results(tmp_path, monkeypatch):
     full = tmp_path / "full"
     train(TINY, full)
     calls = {"n": 0}
-    real = greedy.update_critic
+    real = epoch.update_critic
 
     def dying(*args, **kwargs):
         calls["n"] += 1
@@ -60,12 +60,12 @@ def test_killed_run_resumes_to_the_same_results(tmp_path, monkeypatch):
             raise KeyboardInterrupt
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(greedy, "update_critic", dying)
+    monkeypatch.setattr(epoch, "update_critic", dying)
     broken = tmp_path / "broken"
     with pytest.raises(KeyboardInterrupt):
         train(TINY, broken)
     assert len(read_metrics(broken)) == 1 + 2 * 2  # bot + epochs 0, 1 tested
-    monkeypatch.setattr(greedy, "update_critic", real)
+    monkeypatch.setattr(epoch, "update_critic", real)
     with pytest.raises(FileExistsError, match="--resume"):
         train(TINY, broken)
     train(TINY, broken, resume=True)
@@ -106,7 +106,7 @@ def test_run_killed_in_the_actor_phase_keeps_its_critic_phase(tmp_path, monkeypa
     full = tmp_path / "full"
     train(TINY, full)
     calls = {"critic": 0, "actor": 0}
-    real_critic, real_actor = greedy.update_critic, greedy.update_actor
+    real_critic, real_actor = epoch.update_critic, epoch.update_actor
 
     def counted_critic(*args, **kwargs):
         calls["critic"] += 1
@@ -118,15 +118,15 @@ def test_run_killed_in_the_actor_phase_keeps_its_critic_phase(tmp_path, monkeypa
             raise KeyboardInterrupt
         return real_actor(*args, **kwargs)
 
-    monkeypatch.setattr(greedy, "update_critic", counted_critic)
-    monkeypatch.setattr(greedy, "update_actor", dying_actor)
+    monkeypatch.setattr(epoch, "update_critic", counted_critic)
+    monkeypatch.setattr(epoch, "update_actor", dying_actor)
     broken = tmp_path / "broken"
     with pytest.raises(KeyboardInterrupt):
         train(TINY, broken)
     assert calls["critic"] == 2
     state = load_checkpoint(broken / CHECKPOINT)["state"]
     assert state["partial_epoch"]["epoch"] == 1 and "critic_loss" in state["partial_epoch"]
-    monkeypatch.setattr(greedy, "update_actor", real_actor)
+    monkeypatch.setattr(epoch, "update_actor", real_actor)
     train(TINY, broken, resume=True)
     assert calls["critic"] == 2  # epoch 1's critic phase was not run again
     a, b = read_metrics(full), read_metrics(broken)

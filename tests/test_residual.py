@@ -106,13 +106,13 @@ def test_a_residual_run_keeps_its_base_frozen_and_deploys_alone(tmp_path):
 
 @pytest.mark.slow
 def test_a_killed_residual_run_resumes_to_the_same_weights(tmp_path, monkeypatch):
-    from regq_agent.racing import greedy
+    from regq_agent.racing import epoch, greedy
 
     cfg = STATE_TINY.replace(method="residual", epochs=2, eval_episodes=0)
     whole, broken = tmp_path / "whole", tmp_path / "broken"
     greedy.train(cfg, whole)
     calls = {"n": 0}
-    real = greedy.update_actor
+    real = epoch.update_actor
 
     def dying(*args, **kwargs):
         calls["n"] += 1
@@ -120,10 +120,10 @@ def test_a_killed_residual_run_resumes_to_the_same_weights(tmp_path, monkeypatch
             raise KeyboardInterrupt
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(greedy, "update_actor", dying)
+    monkeypatch.setattr(epoch, "update_actor", dying)
     with pytest.raises(KeyboardInterrupt):
         greedy.train(cfg, broken)
-    monkeypatch.setattr(greedy, "update_actor", real)
+    monkeypatch.setattr(epoch, "update_actor", real)
     greedy.train(cfg, broken, resume=True)
     a = load_checkpoint(whole / "checkpoint.pt")["actor"]
     b = load_checkpoint(broken / "checkpoint.pt")["actor"]

@@ -96,7 +96,8 @@ def test_the_state_actor_follows_its_config():
     assert actor.net[0].in_features == STATE_DIM
 
 
-@pytest.mark.parametrize("method", ["regq", "dagger", "td3bc", "qfilter", "ibrl", "residual"])
+@pytest.mark.parametrize("method", ["regq", "dagger", "td3bc", "qfilter", "ibrl", "residual",
+                                    "sac"])
 def test_each_method_runs_two_rounds_on_the_state(tmp_path, method):
     from regq_agent.racing.greedy import train
 

@@ -25,7 +25,6 @@ from regq_agent.precision import PRECISIONS
 
 __all__ = ["RacingConfig", "from_dict", "to_dict"]
 
-
 RHO_FORMS = ("paper", "l2", "loss7")
 #: ``control``: what the agent's action drives (the env's ``control`` argument).
 CONTROLS = ("steer", "steer_pedals")
@@ -43,7 +42,6 @@ OBS = ("pixels", "state")
 #: Width of RegQRacing's ``obs_type="state"`` vector (tests/test_state_track.py checks it).
 STATE_DIM = 9
 CRITIC_FORMS = ("q", "advantage")
-
 
 _f = option
 
@@ -251,11 +249,11 @@ class RacingConfig:
         "(a deviation; paper: off)"
     )
     method: str = _f(
-        "regq", "the actor's learning rule: regq (the paper's eq. (4)), or a peer method on the "
-        "same labels, critic and budget (regq_agent.peers): dagger (regression on the "
-        "aggregated labelled states, no critic), td3bc, qfilter (BC weight alpha), ibrl "
-        "(the frozen pretrained actor proposes beside the RL actor; the critic picks), "
-        "residual (TD3 on a bounded residual around the frozen pretrained actor)"
+        "regq", "the actor's learning rule: regq (the paper's eq. (4)), or a peer method "
+        "(regq_agent.peers): dagger (regression on the aggregated labelled states, no "
+        "critic), td3bc, qfilter (BC weight alpha), ibrl (the frozen pretrained actor "
+        "proposes beside the RL actor; the critic picks), residual (TD3 on a bounded residual "
+        "around the frozen pretrained actor), sac (from scratch, reward only; obs state)"
     )
     td3bc_lambda: float = _f(2.5, "TD3+BC's lambda (Fujimoto and Gu 2021: 2.5)")
     residual_bound: float = _f(0.3, "method residual: the largest |a - pi_BC(x)| per action "
@@ -341,6 +339,8 @@ class RacingConfig:
                                 f"{getattr(self, name)!r}")
         if self.method not in METHODS:
             problems.append(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
+        elif self.method == "sac" and self.obs != "state":
+            problems.append("method sac runs on obs 'state' (from pixels: the sac command)")
         if isinstance(self.residual_bound, bool) or not (
                 isinstance(self.residual_bound, int | float) and 0 < self.residual_bound <= 2):
             problems.append(f"residual_bound must be in (0, 2], got {self.residual_bound!r}")

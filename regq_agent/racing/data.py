@@ -24,6 +24,7 @@ from regq_agent.racing.config import ACTION_NAMES, RacingConfig
 from regq_agent.racing.encoders import Encoder, ReferenceInState, feature_dtype, feature_stream
 from regq_agent.racing.replay import FeatureReplayBuffer
 from regq_agent.racing.results import EpisodeResult
+from regq_agent.sac import GaussianActor
 from regq_envs.atomic import atomic_write
 from regq_envs.noise import ou_noise
 from regq_envs.rollout import reference_policy, run_episode, run_lockstep
@@ -297,8 +298,10 @@ class LockstepActor:
     ``actions`` and ``ref_actions`` ``(steps, N, d)``, ``rewards`` ``(steps, N)``. ``noise``
     ``(steps, N, d)`` is added to the actor's action (clipped to [-1, 1]) where non-zero;
     ``pre_noise`` (same shape, or ``None``) is added to the actor's own proposal before IBRL's
-    choice (its exploration noise). With ``repeat`` k > 1 the actor decides at steps 0, k, 2k,
-    ... and its action is held in between (the frames are still recorded every step).
+    choice (its exploration noise); for a :class:`~regq_agent.sac.GaussianActor` it is the
+    standard normal noise of the policy's draws (``act``). With ``repeat`` k > 1 the actor
+    decides at steps 0, k, 2k, ... and its action is held in between (the frames are still
+    recorded every step).
     """
 
     def __init__(self, net: Encoder, actor: Actor, steps: int, noise: NDArray[np.float32],
@@ -328,8 +331,12 @@ class LockstepActor:
             self.actions[t] = self.actions[t - 1]
             return self.actions[t].copy()
         with torch.no_grad():
-            a_t = self.actor(self._feat, self._prev)
-            if self.pre_noise is not None:
+            if self.pre_noise is not None and isinstance(self.actor, GaussianActor):
+                a_t = self.actor.act(self._feat, self._prev,  # sac: a draw from the policy
+                                     torch.from_numpy(self.pre_noise[t]))
+            else:
+                a_t = self.actor(self._feat, self._prev)
+            if self.pre_noise is not None and not isinstance(self.actor, GaussianActor):
                 a_t = (a_t + torch.from_numpy(self.pre_noise[t]).to(a_t.device)).clamp(-1, 1)
             if self.chooser is not None:
                 prev_a = None if t == 0 else torch.from_numpy(self.actions[t - 1])
@@ -361,7 +368,7 @@ def run_test_episodes(
     proposer's. The actor decides every ``action_repeat`` steps; a recipe with exploration
     noise (IBRL's published one) adds Gaussian noise of its ``explore_std`` to the actor's
     proposal in every episode, the test episodes included (they are Algorithm 1's data
-    collection).
+    collection); method ``sac`` draws every action from its policy instead.
     """
     n, steps = len(envs), cfg.l_testing_episodes
     n_test = cfg.n_testing_episodes
@@ -373,7 +380,8 @@ def run_test_episodes(
         for k in range(n_test, n):
             noise[:, k] = action_noise(rng, steps, d, cfg.explore_steer_noise, 0.0,
                                        cfg.dataset_noise_corr_s)
-    std = cfg.recipe().explore_std
+    rec = cfg.recipe()
+    std = 1.0 if rec.stochastic else rec.explore_std  # sac: the standard normals of its draws
     pre_noise = None
     if std > 0:  # one stream per (seed, epoch), apart from the exploration episodes'
         pre_noise = (np.random.default_rng([cfg.seed, epoch, 2]).standard_normal(

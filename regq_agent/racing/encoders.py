@@ -37,6 +37,7 @@ from regq_agent.networks import Actor
 from regq_agent.racing.config import STATE_DIM
 from regq_agent.racing.features import FeatureNet
 from regq_agent.residual import ReferenceSlice, ResidualActor, is_residual_state
+from regq_agent.sac import GaussianActor, is_gaussian_state
 
 if TYPE_CHECKING:
     from regq_agent.racing.config import RacingConfig
@@ -204,7 +205,12 @@ def make_encoder(cfg: RacingConfig) -> Encoder:
 
 def make_actor(cfg: RacingConfig) -> Actor:
     """The run's actor on ``cfg.feature_width`` features: siamese on pixels, one vector on
-    state."""
+    state; method ``sac``'s is a :class:`~regq_agent.sac.GaussianActor` (its forward is the
+    deterministic action, as an ``Actor``'s)."""
+    if cfg.method == "sac":
+        return GaussianActor(cfg.feature_width, cfg.action_dim,  # type: ignore[return-value]
+                             cfg.actor_hidden, siamese=cfg.obs == "pixels",
+                             layer_norm=cfg.actor_layer_norm)
     return Actor(cfg.feature_width, cfg.action_dim, cfg.actor_hidden,
                  siamese=cfg.obs == "pixels", layer_norm=cfg.actor_layer_norm)
 
@@ -223,6 +229,8 @@ def actor_for_state(cfg: RacingConfig, state: Mapping[str, Any]) -> Actor | Resi
     (:func:`make_residual`)."""
     if is_residual_state(state):
         return make_residual(cfg, make_actor(cfg))
+    if is_gaussian_state(state) and cfg.method != "sac":
+        return make_actor(cfg.replace(method="sac"))
     return make_actor(cfg)
 
 

@@ -25,13 +25,11 @@ per step (batched inference is several times faster on a CPU than N single frame
 from __future__ import annotations
 
 import copy
-import math
 import time
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 import torch
 from torch import Tensor
@@ -40,8 +38,7 @@ from tqdm import tqdm
 import regq_agent.racing.diagnostics as diag
 from regq_agent.checkpoint import CHECKPOINT, PRETRAINED, load_checkpoint, save_checkpoint
 from regq_agent.cli import UsageError
-from regq_agent.critics import step_discount
-from regq_agent.networks import Actor, Critic
+from regq_agent.networks import Actor
 from regq_agent.precision import resolve_device, set_precision
 from regq_agent.provenance import run_record
 from regq_agent.racing.actors import EnvPool
@@ -69,6 +66,7 @@ from regq_agent.racing.encoders import (
     make_encoder,
     make_residual,
 )
+from regq_agent.racing.epoch import run_epoch
 from regq_agent.racing.evaluate import EVALUATION_FILE, evaluate_run
 from regq_agent.racing.replay import FeatureReplayBuffer
 from regq_agent.racing.results import (
@@ -98,6 +96,7 @@ from regq_agent.racing.updates import (
 from regq_agent.report import write_report
 from regq_agent.residual import ResidualActor, is_residual_state
 from regq_agent.runlock import hold_run
+from regq_agent.sac import Temperature
 from regq_envs.atomic import atomic_write, write_csv, write_json
 from regq_envs.racing.evaluation import EVALUATION_SEED
 
@@ -110,23 +109,6 @@ __all__ = [  # re-exported from racing.data, racing.results and racing.updates
 ]
 
 DATASET = "dataset.npz"
-DIAG_BATCH = 1024  # replay rows the per-epoch diagnostics are measured on
-
-
-def measure_epoch(cfg: RacingConfig, epoch: int, actor: Actor, critic: Critic,
-                  buffer: FeatureReplayBuffer, dataset: LabelledDataset,
-                  round_: TestRound) -> dict[str, float]:
-    """The ``diagnostics.csv`` row of ``epoch`` (see :mod:`regq_agent.racing.diagnostics`)."""
-    gen = torch.Generator().manual_seed(cfg.seed * 1000 + epoch)  # not the training stream
-    row = diag.epoch_diagnostics(
-        buffer.sample(DIAG_BATCH, gen), actor, critic,
-        gamma=step_discount(cfg.gamma, cfg.horizon_s),
-        reward_scale=cfg.reward_scale, alpha=cfg.alpha,
-        weight=lambda q: regulariser_weight(cfg, q),
-        distance=lambda pi, ref: regulariser_distance(cfg, pi, ref),
-        dataset_loss7=dataset.loss7(actor, cfg.supervised_eps), names=cfg.action_names)
-    return {"epoch": epoch, **row, "mean_abs_action": round_.mean_abs_action,
-            "mean_abs_ref": round_.mean_abs_ref, **round_.per_dimension}
 
 
 # ----------------------------------------------------------------------------------------------
@@ -143,9 +125,15 @@ class Run:
         self.net = make_encoder(cfg).to(device)  # FeatureNet, or the state track's encoder
         self.actor = make_actor(cfg).to(device)
         self.critic = make_critic(cfg, d).to(device)
-        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=cfg.critic_lr,
-                                           fused=True)
-        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.actor_lr, fused=True)
+        rec = cfg.recipe()  # a recipe's own learning rate (sac's) replaces the config's
+        self.critic_opt = torch.optim.Adam(self.critic.parameters(),
+                                           lr=rec.lr or cfg.critic_lr, fused=True)
+        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=rec.lr or cfg.actor_lr,
+                                          fused=True)
+        # method sac: the entropy temperature, with its own Adam (the recipe's lr)
+        self.temperature = Temperature(1.0) if rec.stochastic else None
+        self.temperature_opt = None if self.temperature is None else torch.optim.Adam(
+            self.temperature.parameters(), lr=rec.lr or cfg.actor_lr)
         for module in (self.net, self.actor, self.critic):
             set_precision(module, cfg.precision)
         self.buffer = FeatureReplayBuffer(cfg.replay_capacity, cfg.feature_width, d,
@@ -179,6 +167,9 @@ class Run:
                 self.start_proposer(ck["proposer"])
             if ck.get("targets") is not None:
                 self.start_targets(ck["targets"])
+            if self.temperature is not None and self.temperature_opt is not None:
+                self.temperature.load_state_dict(ck["sac"]["temperature"])
+                self.temperature_opt.load_state_dict(ck["sac"]["opt"])
             self.best = ck.get("best")
             return
         if self.state.stage != "pretrain":
@@ -236,7 +227,15 @@ class Run:
             "proposer": None if self.proposer is None else self.proposer.state_dict(),
             "targets": None if self.targets is None else self.targets.state_dict(),
             "best": self.best,
+            "sac": None if self.temperature is None or self.temperature_opt is None else {
+                "temperature": self.temperature.state_dict(),
+                "opt": self.temperature_opt.state_dict()},
         }, self.out / CHECKPOINT)
+
+    def optimisers(self) -> tuple[torch.optim.Optimizer, ...]:
+        """The critic's, the actor's and (method sac) the temperature's optimiser."""
+        extra = () if self.temperature_opt is None else (self.temperature_opt,)
+        return (self.critic_opt, self.actor_opt, *extra)
 
     def actor_state(self) -> dict[str, Any]:
         """Copies of the learner's, the acting actor's and the actor optimiser's state."""
@@ -403,7 +402,9 @@ def stage_supervised(run: Run) -> LabelledDataset | None:
     feats = encode_dataset(run.net, data)
     dataset = LabelledDataset.build(feats, data, feature_dtype(run.net))
     save_dataset(dataset, out / DATASET_FEATURES)
-    st.stage_info["pretrain"] = pretrain_actor(cfg, run.actor, feats, data, run.gen)
+    st.stage_info["pretrain"] = (  # sac learns from scratch: its actor stays as initialised
+        pretrain_actor(cfg, run.actor, feats, data, run.gen) if cfg.method != "sac"
+        else {"skipped": "method sac learns from scratch, on reward alone"})
     run.timed("pretrain", t0)
     run._start_acting()
     run.checkpoint("pretrain")
@@ -422,78 +423,3 @@ def stage_dataset_in_replay(run: Run) -> None:
                                                         encode_dataset(run.net, data), data)
     run.timed("dataset_in_replay", t0)
     run.checkpoint(run.state.stage)
-
-
-def run_epoch(run: Run, envs: list[gym.Env], dataset: LabelledDataset, epoch: int) -> float:
-    """One epoch of Algorithm 1: test episodes (skipped if already in the buffer), critic
-    updates (skipped if checkpointed already), actor updates (none after the last test
-    round), diagnostics; returns the epoch's mean test reward. The run is checkpointed after
-    the test episodes, after the critic phase and at the end."""
-    cfg, st = run.cfg, run.state
-    t0 = time.perf_counter()
-    if st.tested_epoch != epoch:
-        round_ = run_test_episodes(cfg, envs, run.net, run.acting, run.buffer, epoch,
-                                   run.chooser())
-        st.tests.extend(asdict(r) for r in round_.results)
-        st.rounds[epoch] = {k: v for k, v in asdict(round_).items() if k != "results"}
-        if st.probe_states is None:  # fixed states for the Q(x, a) plot
-            st.probe_states = diag.pick_probe_states(
-                run.buffer.sample(DIAG_BATCH, torch.Generator().manual_seed(cfg.seed)))
-        st.tested_epoch = epoch
-        run.timed("epochs", t0)
-        run.checkpoint("epochs")  # the episodes are in the buffer: a kill now loses nothing
-        run.publish()
-    round_ = TestRound([r for r in episode_rows(st.tests) if r.epoch == epoch],
-                       **st.rounds.get(epoch, {"explore_steps": 0, "mean_abs_action": math.nan,
-                                               "mean_abs_ref": math.nan}))
-    t_test = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    partial = st.partial_epoch
-    if partial is not None and partial["epoch"] == epoch:
-        # resumed after this epoch's critic phase was checkpointed: the keep-best decision
-        # and the critic steps are in the checkpoint already
-        entry: dict[str, Any] = dict(partial)
-    else:
-        entry = {"epoch": epoch, "test_s": t_test, "mean_reward": float(
-            np.mean([r.total_reward for r in round_.results]))}
-        if not math.isnan(round_.il_share):
-            entry["ibrl_il_share"] = round_.il_share
-        if cfg.rl_keep_best:
-            entry["restored"] = run.keep_or_restore(epoch, entry["mean_reward"])
-            entry["kept_epoch"] = st.best_epoch
-        if epoch < cfg.epochs:  # the last round only measures the final actor
-            t1 = time.perf_counter()
-            warmup = cfg.critic_warmup_steps if epoch == 0 else 0
-            entry["critic_loss"] = update_critic(cfg, run.critic, run.acting, run.buffer,
-                                                 run.critic_opt, run.gen,
-                                                 cfg.n_gd_update_critic + warmup, run.proposer,
-                                                 targets=run.targets)
-            entry["critic_s"] = time.perf_counter() - t1
-            st.partial_epoch = dict(entry)
-            run.timed("epochs", t0)
-            t0 = time.perf_counter()
-            run.checkpoint("epochs")  # a kill in the actor phase loses only that phase
-    if epoch < cfg.epochs:
-        t2 = time.perf_counter()
-        entry.update(update_actor(cfg, run.actor, run.critic, run.buffer, run.actor_opt,
-                                  run.gen, dataset, run.acting, epoch * cfg.n_gd_update_actor,
-                                  run.targets))
-        entry["actor_s"] = time.perf_counter() - t2
-        if isinstance(run.acting, ResidualActor):  # how far the residual has moved
-            b = run.buffer.sample(DIAG_BATCH, torch.Generator().manual_seed(cfg.seed))
-            entry["residual_abs"] = run.acting.mean_abs_residual(b.feat, b.prev_feat)
-    st.partial_epoch = None
-    st.log.append(entry)
-    row = measure_epoch(cfg, epoch, run.acting, run.critic, run.buffer, dataset, round_)
-    row.update({k: entry[k] for k in diag.TRAINING_COLUMNS if k in entry})
-    st.diagnostics.append(row)
-    assert st.probe_states is not None
-    st.q_curves += [{"epoch": epoch, **r} for r in
-                    diag.q_curves(run.critic, run.acting, st.probe_states)]
-    if cfg.tensorboard:
-        diag.log_tensorboard(run.out, epoch, row, entry["mean_reward"])
-    run.timed("epochs", t0)
-    st.explore_samples = sum(r["explore_steps"] for r in st.rounds.values())
-    st.epoch = epoch + 1
-    run.checkpoint("epochs")
-    return entry["mean_reward"]

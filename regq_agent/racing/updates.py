@@ -49,10 +49,17 @@ from regq_agent.peers import (
 from regq_agent.racing.config import RacingConfig
 from regq_agent.racing.data import LabelledDataset
 from regq_agent.racing.replay import FeatureBatch, FeatureReplayBuffer
+from regq_agent.sac import (
+    GaussianActor,
+    Temperature,
+    sac_actor_loss,
+    sac_target,
+    temperature_loss,
+)
 
 __all__ = ["Targets", "actor_batch", "make_critic", "next_actions", "paper_critic",
-           "regulariser_distance", "regulariser_weight", "update_actor",
-           "update_critic"]
+           "regulariser_distance", "regulariser_weight", "sac_steps", "update_actor",
+           "update_critic", "update_sac"]
 
 AnyCritic = Critic | CriticEnsemble | AdvantageCritic
 
@@ -401,3 +408,65 @@ def update_actor(
     critic.requires_grad_(True)
     n = max(1, n_steps)
     return {"actor_q": q_sum / n, "reg": reg_sum / n}
+
+
+def sac_steps(cfg: RacingConfig) -> int:
+    """Method ``sac``'s update steps after a round: its recipe's ``updates_per_sample`` times
+    the round's samples (``(n_testing_episodes + explore_episodes) * l_testing_episodes``)."""
+    per_sample = cfg.recipe().updates_per_sample
+    samples = (cfg.n_testing_episodes + cfg.explore_episodes) * cfg.l_testing_episodes
+    return round((1.0 if per_sample is None else per_sample) * samples)
+
+
+def update_sac(
+    cfg: RacingConfig, actor: GaussianActor, critic: AnyCritic, temperature: Temperature,
+    buffer: FeatureReplayBuffer, opts: tuple[torch.optim.Optimizer, ...],
+    gen: torch.Generator, steps: int, targets: Targets | None,
+) -> dict[str, float]:
+    """``steps`` of SAC (:mod:`regq_agent.sac`), each on one replay batch, in
+    Stable-Baselines3's order: the temperature's step on the actor's draw, the critics' step
+    on the soft TD target (the target critics' min at a draw from the policy at the next
+    state, with the temperature before its step), the actor's step on the min of the critics
+    at its draw, then the target critics move by ``tau``. ``opts`` are the critic's, the
+    actor's and the temperature's Adam. Returns the mean critic loss, actor Q, policy
+    entropy estimate ``-log pi`` and the last temperature."""
+    rec = cfg.recipe()
+    if not isinstance(critic, CriticEnsemble) or targets is None or rec.gamma is None:
+        raise ValueError("method sac needs its recipe: twin critics, target critics, gamma")
+    critic_opt, actor_opt, temp_opt = opts
+    d, n = actor.action_dim, cfg.batch_size
+    target_entropy = -float(d)
+    sums = {"critic_loss": 0.0, "actor_q": 0.0, "entropy": 0.0}
+    for _ in tqdm(range(steps), desc="sac updates", unit="step", leave=False):
+        b = buffer.sample(n, gen)
+        a_pi, logp = actor.sample(b.feat, b.prev_feat, torch.randn((n, d), generator=gen))
+        alpha = temperature.alpha  # before its step, for this batch's critic and actor steps
+        temp_opt.zero_grad(set_to_none=True)
+        temperature_loss(temperature.log_alpha, logp, target_entropy).backward()
+        temp_opt.step()
+        with torch.no_grad():  # ---- y = r + gamma (min Q'(x', a') - alpha log pi(a'|x'))
+            a_next, logp_next = actor.sample(b.next_feat, b.next_prev_feat,
+                                             torch.randn((n, d), generator=gen))
+            q_next = targets.critic.forward_all(b.next_feat, b.next_prev_feat, a_next,
+                                                b.next_prev_action).amin(0)
+            y = sac_target(b.reward * cfg.reward_scale, q_next, logp_next, alpha, rec.gamma,
+                           b.terminated)
+        q = critic.forward_all(b.feat, b.prev_feat, b.action, b.prev_action)  # (E, B)
+        loss = sum((critic_td_loss(q_e, y) for q_e in q), q.new_zeros(()))
+        critic_opt.zero_grad(set_to_none=True)
+        loss.backward()
+        critic_opt.step()
+        critic.requires_grad_(False)  # ---- the actor climbs min_e Q_e(x, a) - alpha log pi
+        q_pi = critic.forward_all(b.feat, b.prev_feat, a_pi, b.prev_action).amin(0)
+        actor_loss = sac_actor_loss(q_pi, logp, alpha)
+        actor_opt.zero_grad(set_to_none=True)
+        actor_loss.backward()
+        actor_opt.step()
+        critic.requires_grad_(True)
+        soft_update(targets.critic, critic, rec.tau)
+        sums["critic_loss"] += loss.item()
+        sums["actor_q"] += q_pi.mean().item()
+        sums["entropy"] -= logp.mean().item()
+    out = {k: v / max(1, steps) for k, v in sums.items()}
+    return {**out, "sac_alpha": float(temperature.alpha)}
+

@@ -1,0 +1,137 @@
+"""One epoch of the racing trainer (:func:`run_epoch`) and its diagnostics row.
+
+Algorithm 1's epoch: the test episodes feed the replay buffer, then the critic's steps, then
+the actor's. Method ``sac`` keeps the test episodes (its policy's draws, the data it collects)
+and replaces both phases by its own loop (:func:`regq_agent.racing.updates.update_sac`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict
+from typing import TYPE_CHECKING, Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+import regq_agent.racing.diagnostics as diag
+from regq_agent.critics import step_discount
+from regq_agent.networks import Actor, Critic
+from regq_agent.racing.config import RacingConfig
+from regq_agent.racing.data import LabelledDataset, TestRound, run_test_episodes
+from regq_agent.racing.replay import FeatureReplayBuffer
+from regq_agent.racing.results import episode_rows
+from regq_agent.racing.updates import (
+    regulariser_distance,
+    regulariser_weight,
+    sac_steps,
+    update_actor,
+    update_critic,
+    update_sac,
+)
+from regq_agent.residual import ResidualActor
+
+if TYPE_CHECKING:
+    from regq_agent.racing.greedy import Run
+
+__all__ = ["DIAG_BATCH", "measure_epoch", "run_epoch"]
+
+DIAG_BATCH = 1024  # replay rows the per-epoch diagnostics are measured on
+
+
+def measure_epoch(cfg: RacingConfig, epoch: int, actor: Actor, critic: Critic,
+                  buffer: FeatureReplayBuffer, dataset: LabelledDataset,
+                  round_: TestRound) -> dict[str, float]:
+    """The ``diagnostics.csv`` row of ``epoch`` (see :mod:`regq_agent.racing.diagnostics`)."""
+    gen = torch.Generator().manual_seed(cfg.seed * 1000 + epoch)  # not the training stream
+    row = diag.epoch_diagnostics(
+        buffer.sample(DIAG_BATCH, gen), actor, critic,
+        gamma=step_discount(cfg.gamma, cfg.horizon_s),
+        reward_scale=cfg.reward_scale, alpha=cfg.alpha,
+        weight=lambda q: regulariser_weight(cfg, q),
+        distance=lambda pi, ref: regulariser_distance(cfg, pi, ref),
+        dataset_loss7=dataset.loss7(actor, cfg.supervised_eps), names=cfg.action_names)
+    return {"epoch": epoch, **row, "mean_abs_action": round_.mean_abs_action,
+            "mean_abs_ref": round_.mean_abs_ref, **round_.per_dimension}
+
+
+def run_epoch(run: Run, envs: list[gym.Env], dataset: LabelledDataset, epoch: int) -> float:
+    """One epoch of Algorithm 1: test episodes (skipped if already in the buffer), critic
+    updates (skipped if checkpointed already), actor updates (none after the last test
+    round), diagnostics; returns the epoch's mean test reward. The run is checkpointed after
+    the test episodes, after the critic phase and at the end."""
+    cfg, st = run.cfg, run.state
+    t0 = time.perf_counter()
+    if st.tested_epoch != epoch:
+        round_ = run_test_episodes(cfg, envs, run.net, run.acting, run.buffer, epoch,
+                                   run.chooser())
+        st.tests.extend(asdict(r) for r in round_.results)
+        st.rounds[epoch] = {k: v for k, v in asdict(round_).items() if k != "results"}
+        if st.probe_states is None:  # fixed states for the Q(x, a) plot
+            st.probe_states = diag.pick_probe_states(
+                run.buffer.sample(DIAG_BATCH, torch.Generator().manual_seed(cfg.seed)))
+        st.tested_epoch = epoch
+        run.timed("epochs", t0)
+        run.checkpoint("epochs")  # the episodes are in the buffer: a kill now loses nothing
+        run.publish()
+    round_ = TestRound([r for r in episode_rows(st.tests) if r.epoch == epoch],
+                       **st.rounds.get(epoch, {"explore_steps": 0, "mean_abs_action": math.nan,
+                                               "mean_abs_ref": math.nan}))
+    t_test = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    partial = st.partial_epoch
+    if partial is not None and partial["epoch"] == epoch:
+        # resumed after this epoch's critic phase was checkpointed: the keep-best decision
+        # and the critic steps are in the checkpoint already
+        entry: dict[str, Any] = dict(partial)
+    else:
+        entry = {"epoch": epoch, "test_s": t_test, "mean_reward": float(
+            np.mean([r.total_reward for r in round_.results]))}
+        if not math.isnan(round_.il_share):
+            entry["ibrl_il_share"] = round_.il_share
+        if cfg.rl_keep_best:
+            entry["restored"] = run.keep_or_restore(epoch, entry["mean_reward"])
+            entry["kept_epoch"] = st.best_epoch
+        if epoch < cfg.epochs and run.temperature is not None:  # sac: its own update loop
+            t1 = time.perf_counter()
+            entry.update(update_sac(cfg, run.actor, run.critic, run.temperature, run.buffer,
+                                    run.optimisers(), run.gen, sac_steps(cfg), run.targets))
+            entry["critic_s"] = time.perf_counter() - t1
+        elif epoch < cfg.epochs:  # the last round only measures the final actor
+            t1 = time.perf_counter()
+            warmup = cfg.critic_warmup_steps if epoch == 0 else 0
+            entry["critic_loss"] = update_critic(cfg, run.critic, run.acting, run.buffer,
+                                                 run.critic_opt, run.gen,
+                                                 cfg.n_gd_update_critic + warmup, run.proposer,
+                                                 targets=run.targets)
+            entry["critic_s"] = time.perf_counter() - t1
+            st.partial_epoch = dict(entry)
+            run.timed("epochs", t0)
+            t0 = time.perf_counter()
+            run.checkpoint("epochs")  # a kill in the actor phase loses only that phase
+    if epoch < cfg.epochs and run.temperature is None:
+        t2 = time.perf_counter()
+        entry.update(update_actor(cfg, run.actor, run.critic, run.buffer, run.actor_opt,
+                                  run.gen, dataset, run.acting, epoch * cfg.n_gd_update_actor,
+                                  run.targets))
+        entry["actor_s"] = time.perf_counter() - t2
+        if isinstance(run.acting, ResidualActor):  # how far the residual has moved
+            b = run.buffer.sample(DIAG_BATCH, torch.Generator().manual_seed(cfg.seed))
+            entry["residual_abs"] = run.acting.mean_abs_residual(b.feat, b.prev_feat)
+    st.partial_epoch = None
+    st.log.append(entry)
+    row = measure_epoch(cfg, epoch, run.acting, run.critic, run.buffer, dataset, round_)
+    row.update({k: entry[k] for k in diag.TRAINING_COLUMNS if k in entry})
+    st.diagnostics.append(row)
+    assert st.probe_states is not None
+    st.q_curves += [{"epoch": epoch, **r} for r in
+                    diag.q_curves(run.critic, run.acting, st.probe_states)]
+    if cfg.tensorboard:
+        diag.log_tensorboard(run.out, epoch, row, entry["mean_reward"])
+    run.timed("epochs", t0)
+    st.explore_samples = sum(r["explore_steps"] for r in st.rounds.values())
+    st.epoch = epoch + 1
+    run.checkpoint("epochs")
+    return entry["mean_reward"]
