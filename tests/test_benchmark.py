@@ -216,7 +216,7 @@ def test_the_committed_pixel_trials_from_re_made_starts_are_marked_and_left_unpa
     # the novice-row trials, seeds 0-2
     assert {("novice", s, m) for s in (0, 1, 2) for m in ("td3bc", "qfilter", "ibrl")} <= marked
     for r in rows:
-        if r["method"] in ("sac", "pretrained") or r["reference"] == "bot":
+        if r["method"] in ("sb3_sac", "pretrained") or r["reference"] == "bot":
             continue
         if r["method"] != "dagger":  # paired with DAgger exactly where their starts match
             assert (r["gain_vs_dagger"] is None) == (r["start_matches"] != "yes"), r

@@ -143,18 +143,18 @@ def test_the_sac_floor_trains_on_the_trials_env_and_is_evaluated_beside_them(tmp
     pytest.importorskip("stable_baselines3")
     base = TINY.replace(epochs=1, image_size=40)  # SB3's NatureCNN needs 36 px at least
     out, results = tmp_path / "runs", tmp_path / "results" / "bench"
-    rows = mx.matrix(base, ["novice"], "steer_pedals", ["dagger", "sac"], [0], out, results,
+    rows = mx.matrix(base, ["novice"], "steer_pedals", ["dagger", "sb3_sac"], [0], out, results,
                      tracks=(), episodes=2, eval_steps=15, reps=50)
     sac = results / "novice-steer_pedals" / "seed0" / "sac"
     ev = json.loads((sac / "evaluation_default.json").read_text())
     assert (ev["method"], ev["env_id"], ev["control"], ev["reference"]) == (
-        "sac", "RegQRacing-v1", "steer_pedals", "novice")
+        "sb3_sac", "RegQRacing-v1", "steer_pedals", "novice")
     assert ev["returns"]["pretrained"] is None and len(ev["returns"]["actor"]) == 2
     assert ev["samples"] == base.epochs * base.n_testing_episodes * base.l_testing_episodes
     assert (sac / "eval.csv").exists() and not (sac / "model.zip").exists()
     assert ev["wall_s"] > 0
     assert json.loads((sac / "summary.json").read_text())["timings_s"]["train"] > 0
-    row = next(r for r in rows if r["method"] == "sac")
+    row = next(r for r in rows if r["method"] == "sb3_sac")
     assert row.get("gain_vs_pretrained") is None and row["gain_vs_dagger"] is not None
 
 
@@ -170,7 +170,7 @@ def test_the_plot_draws_the_sac_floor_per_sample_count_over_seeds(tmp_path):
                 for k, v in enumerate(values):
                     w.writerow([samples, k, seed, v, v])
     curves = mc._sac_curves(cell)
-    assert curves == {"sac (from scratch)": {5: [[10.0, 20.0], [12.0, 22.0]],
+    assert curves == {"SB3 SAC (from scratch)": {5: [[10.0, 20.0], [12.0, 22.0]],
                                              10: [[30.0, 40.0]]}}
     assert mc._sac_curves(tmp_path / "empty") == {}
     png = tmp_path / "plot.png"
@@ -246,7 +246,7 @@ def _floor_eval(reference, method, seed, actor, ref, bot, control="steer_pedals"
             "control": control, "method": method, "seed": seed, "epoch": 4,
             "samples": 60000, "track": "default", "steps": 10, "env_id": "RegQRacing-v1",
             "set": {"seeds": [1, 2, 3], "start_progress": [0, 1 / 3, 2 / 3]},
-            "returns": {"actor": actor, "pretrained": None if method == "sac" else actor,
+            "returns": {"actor": actor, "pretrained": None if "sac" in method else actor,
                         "reference": ref, "bot": bot}, "notes": []}
 
 
@@ -288,6 +288,6 @@ def test_a_cell_without_a_floor_plots_its_controls_floor_under_that_cells_name(t
     cautious.mkdir()
     path.write_text("samples,episode,seed,total_reward,pct_of_bot\n5,0,0,10.0,10.0\n")
     assert mc._sac_curves(cautious, [novice]) == {
-        "sac (from scratch; the novice-steer_pedals floor)": {5: [[10.0]]}}
-    assert mc._sac_curves(novice, [cautious]) == {"sac (from scratch)": {5: [[10.0]]}}
+        "SB3 SAC (from scratch; the novice-steer_pedals floor)": {5: [[10.0]]}}
+    assert mc._sac_curves(novice, [cautious]) == {"SB3 SAC (from scratch)": {5: [[10.0]]}}
     assert mc._sac_curves(cautious) == {}

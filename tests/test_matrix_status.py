@@ -20,7 +20,7 @@ def _trial(results, reference, control, seed, folder, timings=None, epochs_teste
                                                        "timings_s": timings}))
 
 
-PLAN = (ms.Cell("novice", "steer_pedals", ("pretrained", "dagger", "sac")),
+PLAN = (ms.Cell("novice", "steer_pedals", ("pretrained", "dagger", "sb3_sac")),
         ms.Cell("bot", "steer", ("pretrained", "dagger")))
 
 
@@ -44,7 +44,7 @@ def test_done_and_missing_trials_with_the_median_cost_of_their_method(tmp_path):
     dagger = rows["novice", "dagger"]
     assert (dagger["seeds_done"], dagger["seeds_missing"]) == ("0 1", "2")
     assert dagger["minutes_each"] == 20.0 and dagger["missing_minutes"] == 20.0
-    sac = rows["novice", "sac"]
+    sac = rows["novice", "sb3_sac"]
     assert (sac["seeds_done"], sac["minutes_each"], sac["missing_minutes"]) == ("0", "", "")
     assert dagger["eval_minutes_each"] == ""  # these evaluations record no wall_s
     # another control's row borrows the method's cost from the control that has one
@@ -53,7 +53,7 @@ def test_done_and_missing_trials_with_the_median_cost_of_their_method(tmp_path):
     text = ms.format_rows(list(rows.values()))
     # 1 DAgger + 2 SAC + 3 + 3 on the bot row; 20 + 60 + 45 timed minutes
     assert text.splitlines()[-1] == ("9 trials missing: 2.1 core-hours of timed stages and "
-                                     "evaluations, and untimed: novice/sac")
+                                     "evaluations, and untimed: novice/sb3_sac")
 
 
 def test_the_sac_floor_and_the_evaluations_are_timed_where_their_files_record_it(tmp_path):
@@ -70,9 +70,9 @@ def test_the_sac_floor_and_the_evaluations_are_timed_where_their_files_record_it
         (dest / ms.evaluation_name(track)).write_text(json.dumps({"machine": "AMD EPYC"}))
     assert ms.evaluation_cost_s(results / "novice-steer_pedals" / "seed0" / "sac") == 180.0
     assert ms.evaluation_cost_s(dest) is None
-    plan = (ms.Cell("novice", "steer_pedals", ("dagger", "sac")),)
+    plan = (ms.Cell("novice", "steer_pedals", ("dagger", "sb3_sac")),)
     rows = {r["method"]: r for r in ms.cell_rows(results, plan, epochs=4)}
-    sac = rows["sac"]
+    sac = rows["sb3_sac"]
     assert (sac["minutes_each"], sac["eval_minutes_each"]) == (40.0, 4.5)
     assert sac["missing_minutes"] == 44.5  # seed 2: the medians of training and evaluation
     assert (rows["dagger"]["eval_minutes_each"], rows["dagger"]["missing_minutes"]) == ("", 10.0)

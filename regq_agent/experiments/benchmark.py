@@ -62,7 +62,12 @@ from regq_agent.stats import (
 )
 from regq_envs.atomic import write_csv
 
-__all__ = ["COLUMNS", "DRIVER_RTOL", "REMADE_STARTS_FILE", "benchmark_rows",
+#: The SB3 floor's method name in the matrix and the tables; its files from before the trainer
+#: had its own method ``sac`` say ``sac`` (stage ``sac``), and :func:`read_evaluations` reads
+#: them as this.
+SB3_SAC = "sb3_sac"
+
+__all__ = ["COLUMNS", "DRIVER_RTOL", "REMADE_STARTS_FILE", "SB3_SAC", "benchmark_rows",
            "committed_starts", "differing_episodes", "drive_key", "evaluation_order",
            "load_remade_starts", "read_evaluations", "start_of", "start_status", "starts_pair",
            "summary_rows", "warn_driver_disagreements", "write_table"]
@@ -118,6 +123,8 @@ def read_evaluations(paths: Sequence[Path]) -> list[dict[str, Any]]:
         missing = [k for k in _REQUIRED if k not in ev]
         if missing:
             raise UsageError(f"{f}: not an evaluation file (no {', '.join(missing)})")
+        if ev["method"] == "sac" and ev.get("stage") == "sac":  # the SB3 floor, named "sac"
+            ev["method"] = SB3_SAC  # before the trainer had its own method sac
         evals.append(ev)
     return sorted(evals, key=evaluation_order)
 
@@ -149,7 +156,7 @@ def start_of(ev: dict[str, Any]) -> str | None:
     """The sha256 (:func:`~regq_agent.racing.actors.actor_fingerprint`) of the pretrained
     actor ``ev``'s trial started from: a ``pretrained`` row's own actor, a trial's
     ``pretrained_sha256``; ``None`` for the SAC floor (no start) or a file that records none."""
-    if ev["method"] == "sac":
+    if ev["method"] in ("sac", SB3_SAC):  # from scratch
         return None
     if ev["method"] == "pretrained":
         return ev.get("actor_sha256") or ev.get("pretrained_sha256")

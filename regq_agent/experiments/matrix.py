@@ -22,7 +22,7 @@ does, in order:
 4. its small files (no checkpoint) into ``<results>/<R>-<control>/seed<S>/<trial>/``, ready
    to commit while the rest run.
 
-``--methods sac`` adds the floor: SB3 SAC from scratch (:mod:`regq_agent.racing.sac`) on the
+``--methods sb3_sac`` adds the floor: SB3 SAC from scratch (:mod:`regq_agent.racing.sac`) on the
 trials' env and reward and sample count, into ``seed<S>/sac``, evaluated alike (its rows pair
 with DAgger's). Its env and reward are the reference's only through the labels it never reads,
 so one floor per control serves every reference of that control: the tables copy it onto the
@@ -67,6 +67,7 @@ from regq_agent.experiments import compare
 from regq_agent.experiments import sweep as sw
 from regq_agent.experiments.benchmark import (
     REMADE_STARTS_FILE,
+    SB3_SAC,
     benchmark_rows,
     differing_episodes,
     drive_key,
@@ -115,7 +116,9 @@ SMALL_FILES = ("config.json", "metrics.csv", "summary.json", "diagnostics.csv", 
                "fig3.png", "eval.csv", "start.json", "curve.csv")
 #: What ``--methods`` takes: the comparison's methods and variants, and ``pretrained`` (each
 #: seed's shared stages and their evaluation alone, which every other job also runs first).
-METHOD_CHOICES = (PRETRAINED, *compare.CHOICES, SAC)
+METHOD_CHOICES = (PRETRAINED, *compare.CHOICES, SB3_SAC)
+#: The methods that learn from scratch on reward alone: no seed start, one per control.
+FROM_SCRATCH = ("sac", SB3_SAC)
 
 
 def cell_dir(out: Path, reference: str, control: str, obs: str = "pixels") -> Path:
@@ -286,8 +289,9 @@ def run_matrix_trial(cfg: RacingConfig, cell: Path, method: str, tracks: tuple[s
                      dest_cell: Path) -> str:
     """One (method, seed) cell of the matrix, start to end, for ``cfg.seed``; returns its run
     folder. Skipped when ``dest_cell`` already holds its small files (a committed trial).
-    ``method`` ``"pretrained"`` is step 1 alone; ``"sac"`` is the floor (:func:`_sac_trial`),
-    which needs no pretraining.
+    ``method`` ``"pretrained"`` is step 1 alone; ``"sb3_sac"`` is the floor (:func:`_sac_trial`),
+    which needs no pretraining; ``"sac"`` (the trainer's) runs from scratch too: no seed start
+    and no pairing with it.
 
     1. The seed's shared stages into ``cell/seed<S>/pretrained`` unless done, under a lock
        that other trials of the seed wait on, then its evaluation on every track and its
@@ -297,7 +301,7 @@ def run_matrix_trial(cfg: RacingConfig, cell: Path, method: str, tracks: tuple[s
        files into ``dest_cell/seed<S>/peer_<method>``.
     """
     seed = cfg.seed
-    if method == SAC:
+    if method == SB3_SAC:
         return _sac_trial(cfg, cell, tracks, episodes, eval_seed, eval_steps, dest_cell)
     if method == PRETRAINED:
         if not trial_done(dest_cell / f"seed{seed}" / PRETRAINED, tracks, None):
@@ -308,11 +312,14 @@ def run_matrix_trial(cfg: RacingConfig, cell: Path, method: str, tracks: tuple[s
     run, dest = sw.trial_dir(cell, name, seed), dest_cell / f"seed{seed}" / name
     if trial_done(dest, tracks, mcfg.epochs):
         return str(run)
-    start = _pretrained_stage(cfg, cell, tracks, episodes, eval_seed, eval_steps, dest_cell)
+    scratch = mcfg.method == "sac"  # from scratch: no seed start to share or pair with
+    start = None if scratch else _pretrained_stage(cfg, cell, tracks, episodes, eval_seed,
+                                                   eval_steps, dest_cell)
     compare.run_peer(mcfg, cell, method)
     evaluate_trial(str(run), tracks, episodes, eval_seed, eval_steps, method,
                    cfg.torch_threads)
-    _check_start(run, start)
+    if start is not None:
+        _check_start(run, start)
     _copy_small_files(run, dest)
     return str(run)
 
@@ -356,8 +363,9 @@ def matrix(base: RacingConfig, references: Sequence[str], control: str,
 
 
 def shared_floors(evals: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
-    """The SAC floor's evaluations of each control, copied onto that control's other
-    references that have none of their own for the seed and episodes.
+    """The evaluations of SAC from scratch (the SB3 floor's and the trainer's, each a method of
+    its own) of each control, copied onto that control's other references that have none of
+    their own for the seed and episodes: they read no labels.
 
     A copy keeps the floor's actor and bot returns, takes the other reference's own drives of
     the same episodes as its ``reference`` returns (from any of that reference's evaluations
@@ -365,16 +373,17 @@ def shared_floors(evals: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     ``notes``; it pairs with that reference's DAgger like any row. A floor whose bot returns
     differ from the other reference's evaluation (:func:`differing_episodes`) drove other
     episodes and is not copied (a line names it)."""
-    own = {(e["reference"], e["seed"], drive_key(e)) for e in evals if e["method"] == SAC}
+    own = {(e["method"], e["reference"], e["seed"], drive_key(e)) for e in evals
+           if e["method"] in FROM_SCRATCH}
     drives: dict[tuple[str, str], dict[str, Any]] = {}
     for e in evals:
         if e["returns"].get("reference") is not None:
             drives.setdefault((e["reference"], drive_key(e)), e)
     copies = []
-    for floor in (e for e in evals if e["method"] == SAC):
+    for floor in (e for e in evals if e["method"] in FROM_SCRATCH):
         for (reference, key), other in drives.items():
             if (reference == floor["reference"] or key != drive_key(floor)
-                    or (reference, floor["seed"], key) in own):
+                    or (floor["method"], reference, floor["seed"], key) in own):
                 continue
             if differing_episodes(floor["returns"]["bot"], other["returns"]["bot"]):
                 print(f"{floor['run']} ({floor['track']}): its bot rows differ from "
@@ -425,10 +434,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--methods", nargs="+", default=list(DEFAULT_METHODS),
                         choices=METHOD_CHOICES,
                         help="'pretrained' alone: only each seed's pretraining and its rows; "
-                             "'sac': the floor, SB3 SAC from scratch on the trials' env and "
-                             "samples (needs stable-baselines3); it reads no labels, so one "
-                             "per control serves that control's other references in the "
-                             "tables")
+                             "'sb3_sac': the floor, SB3 SAC from scratch on the trials' env "
+                             "and samples (needs stable-baselines3); it reads no labels, so "
+                             "one per control serves that control's other references in the "
+                             "tables; 'sac': the trainer's own SAC from scratch (obs state)")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--preset", choices=sorted(PRESETS), default="cpu")
     parser.add_argument("--out", type=Path, default=Path("runs/matrix"),

@@ -31,7 +31,7 @@ from regq_envs.atomic import write_json
 __all__ = ["DEFAULT_BOT_FILE", "default_bot_mean", "plot_reference", "reference_on_tests",
            "remade_start"]
 
-#: The floor's trial folder and method name: SB3 SAC from pixels and the reward alone.
+#: The SB3 floor's trial folder (SB3 SAC from scratch, on the reward alone).
 SAC = "sac"
 
 DEFAULT_BOT_FILE = "default_bot.json"
@@ -148,7 +148,7 @@ def _sac_curves(cell: Path, shared: Sequence[Path] = ()) -> Curves:
                 by_samples.setdefault(samples, []).append(pcts)
         if by_samples:
             label = "" if source == cell else f"; the {source.name} floor"
-            return {f"{SAC} (from scratch{label})": by_samples}
+            return {f"SB3 SAC (from scratch{label})": by_samples}
     return {}
 
 

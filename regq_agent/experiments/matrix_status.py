@@ -33,6 +33,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from regq_agent.experiments.benchmark import SB3_SAC
 from regq_agent.experiments.compare import PEER_PREFIX
 from regq_agent.experiments.matrix_curves import PRETRAINED, SAC
 from regq_envs.atomic import write_csv
@@ -63,9 +64,9 @@ class Cell:
 
 #: The benchmark's matrix, in the order its rows land.
 PLANNED = (
-    Cell("novice", "steer_pedals", (PRETRAINED, *DEFAULT_METHODS, SAC)),
+    Cell("novice", "steer_pedals", (PRETRAINED, *DEFAULT_METHODS, SB3_SAC)),
     Cell("cautious", "steer_pedals", (PRETRAINED, *DEFAULT_METHODS)),  # novice's floor
-    Cell("bot", "steer", (PRETRAINED, "td3bc", "qfilter", "ibrl", "regq_critic", SAC)),
+    Cell("bot", "steer", (PRETRAINED, "td3bc", "qfilter", "ibrl", "regq_critic", SB3_SAC)),
 )
 
 
@@ -87,8 +88,9 @@ def trial_done(dest: Path, tracks: Sequence[str], epochs: int | None) -> bool:
 
 
 def trial_folder(method: str) -> str:
-    """A method's trial folder under ``seed<S>/``: ``pretrained``, ``sac`` or ``peer_<method>``."""
-    return method if method in (PRETRAINED, SAC) else f"{PEER_PREFIX}{method}"
+    """A method's trial folder under ``seed<S>/``: ``pretrained``, ``sac`` (the SB3 floor,
+    ``sb3_sac``) or ``peer_<method>``."""
+    return {PRETRAINED: PRETRAINED, SB3_SAC: SAC}.get(method, f"{PEER_PREFIX}{method}")
 
 
 def trial_cost_s(dest: Path, method: str) -> float | None:
@@ -98,7 +100,8 @@ def trial_cost_s(dest: Path, method: str) -> float | None:
     if not summary.exists():
         return None
     timings = json.loads(summary.read_text()).get("timings_s") or {}
-    stages = {PRETRAINED: ("features", "pretrain"), SAC: ("train",)}.get(method, ("epochs",))
+    stages = {PRETRAINED: ("features", "pretrain"), SB3_SAC: ("train",)}.get(method,
+                                                                      ("epochs",))
     if not all(s in timings for s in stages):
         return None
     return float(sum(timings[s] for s in stages))
@@ -147,7 +150,7 @@ def cell_rows(results: Path, planned: Sequence[Cell] = PLANNED, epochs: int = PL
             for seed in cell.seeds:
                 dest = results / f"{cell.reference}-{cell.control}" / f"seed{seed}" / \
                     trial_folder(method)
-                if trial_done(dest, tracks, None if method in (PRETRAINED, SAC) else epochs):
+                if trial_done(dest, tracks, None if method in (PRETRAINED, SB3_SAC) else epochs):
                     done.append(seed)
                     cost = trial_cost_s(dest, method)
                     if cost is not None:

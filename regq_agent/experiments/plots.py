@@ -187,7 +187,8 @@ def plot_eval(path: Path, rows: Sequence[Mapping[str, Any]], title: str,
 GAIN_METHODS = {"pretrained": "pretrained actor (BC)", "dagger": "DAgger",
                 "regq": "regq (the paper's)", "regq_critic": "regq, stronger critic",
                 "td3bc": "TD3+BC (its recipe)", "qfilter": "BC + Q-filter (its recipe)",
-                "ibrl": "IBRL (its recipe)", "sac": "SB3 SAC from scratch (no labels)"}
+                "ibrl": "IBRL (its recipe)", "sb3_sac": "SB3 SAC from scratch (no labels)",
+                "sac": "SAC from scratch (no labels)"}
 #: The references in the gains figure's order (one panel each).
 GAIN_REFERENCES = ("novice", "cautious", "bot")
 

@@ -127,14 +127,16 @@ def run_pretrained(cfg: RacingConfig, out: Path) -> str:
 
 
 def run_trial(cfg: RacingConfig, out: Path, name: str | None = None) -> str:
-    """One trial (an alpha or a named variant) of one seed from its seed's pretrained actor;
-    resumes if interrupted, continues if it has fewer epochs than ``cfg.epochs``."""
+    """One trial (an alpha or a named variant) of one seed from its seed's pretrained actor
+    (method ``sac``: from scratch, its own stages); resumes if interrupted, continues if it has
+    fewer epochs than ``cfg.epochs``."""
     from regq_agent.racing.greedy import train
 
     run = trial_dir(out, name or cfg.alpha, cfg.seed)
     if not _finished(run, cfg):
         resume = (run / CHECKPOINT).exists()
-        train(cfg, run, resume=resume, init_from=None if resume else pretrained_dir(out, cfg.seed))
+        start = None if resume or cfg.method == "sac" else pretrained_dir(out, cfg.seed)
+        train(cfg, run, resume=resume, init_from=start)
     return str(run)
 
 

@@ -25,7 +25,7 @@ step of batch 64 every 10 samples (``--train-freq 10 --gradient-steps 1 --batch-
 agent makes 1,500 critic and 1,500 actor steps of batch 64 per 15,000 samples). Pass
 ``--train-freq 1 --batch-size 256`` for SB3's own defaults.
 
-The benchmark matrix's floor (``python -m regq_agent.run matrix --methods sac``) calls
+The benchmark matrix's floor (``python -m regq_agent.run matrix --methods sb3_sac``) calls
 :func:`train_sac` on the trials' own env (``make_env`` of the matrix's config: ``RegQRacing-v1``,
 the run's control, steering range and bot limit), for the trials' sample count, and
 :func:`evaluate_sac` drives the final policy on the fixed evaluation set beside the reference
@@ -223,7 +223,7 @@ def evaluate_sac(run: Path, cfg: Any, episodes: int, seed: int, steps: int | Non
         cfg, records, eval_set, steps, track, threads, reps or BOOTSTRAP_REPS, 0,
         [f"SB3 SAC from {getattr(cfg, 'obs', 'pixels')} and the reward alone: no pretrained "
          "actor"], run=str(run),
-        method="sac", stage="sac", epoch=cfg.epochs, samples=int(model.num_timesteps),
+        method="sb3_sac", stage="sac", epoch=cfg.epochs, samples=int(model.num_timesteps),
         pretrained_from=None, actor_sha256=None, pretrained_sha256=None, wall_s=wall_s)
     write_json(run / out_name, result)
     return result
