@@ -20,7 +20,7 @@ from regq_agent.peers import RECIPES, recipe
 from regq_agent.racing.actors import load_actor
 from regq_agent.racing.encoders import make_actor
 from regq_agent.racing.replay import FeatureReplayBuffer
-from regq_agent.racing.updates import Targets, make_critic, sac_steps, update_sac
+from regq_agent.racing.updates import Targets, make_critic, update_sac
 from regq_agent.run import main
 from regq_agent.sac import (
     GaussianActor,
@@ -79,7 +79,6 @@ def test_sacs_recipe_is_stable_baselines3s_defaults():
     assert (rec.stochastic, rec.lr, rec.gamma, rec.updates_per_sample) == (True, 3e-4, 0.99, 1.0)
     assert not rec.boundary and rec.policy_noise == 0 and rec.explore_std == 0
     assert recipe("sac", "shared") == rec  # no shared-critic variant
-    assert sac_steps(SAC_TINY) == SAC_TINY.n_testing_episodes * SAC_TINY.l_testing_episodes
 
 
 def _filled_buffer(cfg, n: int = 40) -> FeatureReplayBuffer:
@@ -119,8 +118,11 @@ def test_a_sac_run_learns_from_scratch_and_samples_while_collecting(tmp_path):
     assert ck["state"]["stage_info"]["pretrain"] == {
         "skipped": "method sac learns from scratch, on reward alone"}
     assert is_gaussian_state(ck["actor"]) and ck["sac"]["temperature"]["log_alpha"] != 0
-    log = ck["state"]["log"][0]
+    log = ck["state"]["log"][0]  # round 0's updates ran inside it, one per sample once the
+    # buffer held a batch (8): every chunk of 10 steps x 2 episodes but none in the last round
+    assert log["sac_steps"] == SAC_TINY.n_testing_episodes * SAC_TINY.l_testing_episodes
     assert log["critic_s"] > 0 and "actor_s" not in log and 0 < log["sac_alpha"] < 1
+    assert "sac_steps" not in ck["state"]["log"][1]
     # the stored actions of round 0 are draws, not the deterministic actor's actions
     buf = ck["buffer"]
     actor = load_actor(out / "pretrained.pt").actor
@@ -163,3 +165,26 @@ def test_sac_on_pixels_is_one_line_and_exit_2(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "method sac runs on obs 'state'" in err
     assert not out.exists()
+
+
+def test_online_collection_stores_each_transition_once_and_calls_after_each_chunk():
+    from regq_agent.racing.data import ONLINE_CHUNK_STEPS, make_env, run_test_episodes
+    from regq_agent.racing.encoders import make_encoder
+
+    cfg = SAC_TINY.replace(method="regq", l_testing_episodes=25)  # a deterministic actor
+    torch.manual_seed(0)
+    net, actor = make_encoder(cfg), make_actor(cfg)
+
+    def transitions(online):
+        buf = FeatureReplayBuffer(200, cfg.feature_width, cfg.action_dim, torch.float32)
+        envs = [make_env(cfg) for _ in range(cfg.n_testing_episodes)]
+        run_test_episodes(cfg, envs, net, actor, buf, 0, online=online)
+        b = buf.batch(buf.valid_slots())
+        rows = torch.cat([b.feat, b.action, b.reward[:, None], b.next_feat], 1)
+        return sorted(map(tuple, rows.tolist()))
+
+    calls: list[int] = []
+    whole, chunked = transitions(None), transitions(calls.append)
+    n = cfg.n_testing_episodes
+    assert calls == [ONLINE_CHUNK_STEPS * n, ONLINE_CHUNK_STEPS * n, 5 * n]  # 10 + 10 + 5 steps
+    assert len(whole) == 25 * n and whole == chunked

@@ -6,6 +6,7 @@ from __future__ import annotations
 import itertools
 import json
 import math
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -355,9 +356,16 @@ class LockstepActor:
         self.t = t + 1
 
 
+#: Online updates (``online``): env steps per lockstep episode between two update bursts;
+#: each burst first stores the chunk's transitions of every episode (its last state stored
+#: again as the next chunk's first, so that every transition is stored once).
+ONLINE_CHUNK_STEPS = 10
+
+
 def run_test_episodes(
     cfg: RacingConfig, envs: list[gym.Env], net: Encoder, actor: Actor,
     buffer: FeatureReplayBuffer | None, epoch: int, chooser: ProposalChooser | None = None,
+    online: Callable[[int], None] | None = None,
 ) -> TestRound:
     """The epoch's episodes in lockstep; each is stored in the buffer as it ends.
 
@@ -369,6 +377,11 @@ def run_test_episodes(
     noise (IBRL's published one) adds Gaussian noise of its ``explore_std`` to the actor's
     proposal in every episode, the test episodes included (they are Algorithm 1's data
     collection); method ``sac`` draws every action from its policy instead.
+
+    With ``online`` (method ``sac``'s recipe) the transitions go into the buffer every
+    :data:`ONLINE_CHUNK_STEPS` steps instead of at the episodes' end, and ``online(n)`` is
+    called after each chunk with the ``n`` samples just stored: the updates run while the
+    episodes go on, and the actor drives them as it learns.
     """
     n, steps = len(envs), cfg.l_testing_episodes
     n_test = cfg.n_testing_episodes
@@ -387,13 +400,18 @@ def run_test_episodes(
         pre_noise = (np.random.default_rng([cfg.seed, epoch, 2]).standard_normal(
             (steps, n, d)) * std).astype(np.float32)
     driver = LockstepActor(net, actor, steps, noise, chooser, cfg.action_repeat, pre_noise)
+    on_step = driver.on_step
+    if online is not None:
+        if buffer is None:
+            raise ValueError("online updates need the replay buffer")
+        on_step = _online_hook(driver, buffer, online, steps)
     actor.eval()
-    records = run_lockstep(envs, driver, seeds, steps, on_step=driver.on_step,
+    records = run_lockstep(envs, driver, seeds, steps, on_step=on_step,
                            desc=f"epoch {epoch} test episodes")
     actor.train()
     results = []
     for k, rec in enumerate(records):
-        if buffer is not None:
+        if buffer is not None and online is None:
             buffer.add_episode(driver.feats[:, k], driver.actions[:, k],
                                driver.ref_actions[:, k], driver.rewards[:, k])
         if k < n_test:
@@ -405,6 +423,27 @@ def run_test_episodes(
                      chooser.il_steps / max(1, chooser.steps) if chooser else math.nan,
                      per_dimension_stats(driver.actions[:, :n_test], driver.ref_actions[:, :n_test],
                                          cfg.action_names))
+
+
+def _online_hook(driver: LockstepActor, buffer: FeatureReplayBuffer,
+                 online: Callable[[int], None], steps: int) -> Callable[..., None]:
+    """``driver.on_step``, then every :data:`ONLINE_CHUNK_STEPS` steps (and at the last) the
+    chunk's transitions of each episode into ``buffer`` and ``online(samples stored)``."""
+    flushed = [0]
+
+    def on_step(t: int, actions: NDArray[Any], obs: NDArray[Any], rewards: NDArray[np.float32],
+                infos: list[dict[str, Any]]) -> None:
+        driver.on_step(t, actions, obs, rewards, infos)
+        lo, hi = flushed[0], t + 1
+        if hi - lo < ONLINE_CHUNK_STEPS and hi < steps:
+            return
+        for k in range(driver.actions.shape[1]):
+            buffer.add_episode(driver.feats[lo:hi + 1, k], driver.actions[lo:hi, k],
+                               driver.ref_actions[lo:hi, k], driver.rewards[lo:hi, k])
+        flushed[0] = hi
+        online((hi - lo) * driver.actions.shape[1])
+
+    return on_step
 
 
 @dataclass(frozen=True)

@@ -1,8 +1,9 @@
 """One epoch of the racing trainer (:func:`run_epoch`) and its diagnostics row.
 
 Algorithm 1's epoch: the test episodes feed the replay buffer, then the critic's steps, then
-the actor's. Method ``sac`` keeps the test episodes (its policy's draws, the data it collects)
-and replaces both phases by its own loop (:func:`regq_agent.racing.updates.update_sac`).
+the actor's. Method ``sac`` has no phases: its updates
+(:func:`regq_agent.racing.updates.update_sac`) run inside the round, while its policy's draws
+collect the round's episodes (:class:`OnlineSac`), as its recipe has them.
 """
 
 from __future__ import annotations
@@ -26,7 +27,6 @@ from regq_agent.racing.results import episode_rows
 from regq_agent.racing.updates import (
     regulariser_distance,
     regulariser_weight,
-    sac_steps,
     update_actor,
     update_critic,
     update_sac,
@@ -39,6 +39,38 @@ if TYPE_CHECKING:
 __all__ = ["DIAG_BATCH", "measure_epoch", "run_epoch"]
 
 DIAG_BATCH = 1024  # replay rows the per-epoch diagnostics are measured on
+
+
+class OnlineSac:
+    """Method ``sac``'s updates while a round's episodes run (``run_test_episodes``'s
+    ``online``): after each chunk of ``n`` new samples, ``updates_per_sample * n`` steps of
+    :func:`~regq_agent.racing.updates.update_sac` (none until the buffer holds a batch);
+    :meth:`stats` gives their means over the round and the seconds they took."""
+
+    def __init__(self, run: Run) -> None:
+        self.run, self.steps, self.seconds = run, 0, 0.0
+        self.sums: dict[str, float] = {}
+        self.last: dict[str, float] = {}
+
+    def __call__(self, samples: int) -> None:
+        run, cfg = self.run, self.run.cfg
+        if len(run.buffer) < cfg.batch_size or run.temperature is None:
+            return
+        t0 = time.perf_counter()
+        n = round((cfg.recipe().updates_per_sample or 1.0) * samples)
+        out = update_sac(cfg, run.actor, run.critic, run.temperature, run.buffer,
+                         run.optimisers(), run.gen, n, run.targets, progress=False)
+        for k in ("critic_loss", "actor_q", "entropy"):
+            self.sums[k] = self.sums.get(k, 0.0) + n * out[k]
+        self.last, self.steps = out, self.steps + n
+        self.seconds += time.perf_counter() - t0
+
+    def stats(self) -> dict[str, float]:
+        """The round's mean critic loss, actor Q and entropy estimate, the last temperature,
+        the update steps and their seconds (``critic_s``)."""
+        means = {k: v / max(1, self.steps) for k, v in self.sums.items()}
+        return {**means, "sac_alpha": self.last.get("sac_alpha", math.nan),
+                "sac_steps": self.steps, "critic_s": self.seconds}
 
 
 def measure_epoch(cfg: RacingConfig, epoch: int, actor: Actor, critic: Critic,
@@ -65,10 +97,13 @@ def run_epoch(run: Run, envs: list[gym.Env], dataset: LabelledDataset, epoch: in
     cfg, st = run.cfg, run.state
     t0 = time.perf_counter()
     if st.tested_epoch != epoch:
+        online = OnlineSac(run) if run.temperature is not None and epoch < cfg.epochs else None
         round_ = run_test_episodes(cfg, envs, run.net, run.acting, run.buffer, epoch,
-                                   run.chooser())
+                                   run.chooser(), online)
         st.tests.extend(asdict(r) for r in round_.results)
         st.rounds[epoch] = {k: v for k, v in asdict(round_).items() if k != "results"}
+        if online is not None:  # the updates ran inside the round: their means
+            st.rounds[epoch]["online"] = online.stats()
         if st.probe_states is None:  # fixed states for the Q(x, a) plot
             st.probe_states = diag.pick_probe_states(
                 run.buffer.sample(DIAG_BATCH, torch.Generator().manual_seed(cfg.seed)))
@@ -76,9 +111,10 @@ def run_epoch(run: Run, envs: list[gym.Env], dataset: LabelledDataset, epoch: in
         run.timed("epochs", t0)
         run.checkpoint("epochs")  # the episodes are in the buffer: a kill now loses nothing
         run.publish()
-    round_ = TestRound([r for r in episode_rows(st.tests) if r.epoch == epoch],
-                       **st.rounds.get(epoch, {"explore_steps": 0, "mean_abs_action": math.nan,
-                                               "mean_abs_ref": math.nan}))
+    info = dict(st.rounds.get(epoch, {"explore_steps": 0, "mean_abs_action": math.nan,
+                                      "mean_abs_ref": math.nan}))
+    online_stats = info.pop("online", None)
+    round_ = TestRound([r for r in episode_rows(st.tests) if r.epoch == epoch], **info)
     t_test = time.perf_counter() - t0
     t0 = time.perf_counter()
     partial = st.partial_epoch
@@ -94,12 +130,9 @@ def run_epoch(run: Run, envs: list[gym.Env], dataset: LabelledDataset, epoch: in
         if cfg.rl_keep_best:
             entry["restored"] = run.keep_or_restore(epoch, entry["mean_reward"])
             entry["kept_epoch"] = st.best_epoch
-        if epoch < cfg.epochs and run.temperature is not None:  # sac: its own update loop
-            t1 = time.perf_counter()
-            entry.update(update_sac(cfg, run.actor, run.critic, run.temperature, run.buffer,
-                                    run.optimisers(), run.gen, sac_steps(cfg), run.targets))
-            entry["critic_s"] = time.perf_counter() - t1
-        elif epoch < cfg.epochs:  # the last round only measures the final actor
+        if online_stats is not None:  # sac: its updates ran inside the round
+            entry.update(online_stats)
+        elif epoch < cfg.epochs and run.temperature is None:  # the last round only measures
             t1 = time.perf_counter()
             warmup = cfg.critic_warmup_steps if epoch == 0 else 0
             entry["critic_loss"] = update_critic(cfg, run.critic, run.acting, run.buffer,

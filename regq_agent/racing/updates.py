@@ -58,7 +58,7 @@ from regq_agent.sac import (
 )
 
 __all__ = ["Targets", "actor_batch", "make_critic", "next_actions", "paper_critic",
-           "regulariser_distance", "regulariser_weight", "sac_steps", "update_actor",
+           "regulariser_distance", "regulariser_weight", "update_actor",
            "update_critic", "update_sac"]
 
 AnyCritic = Critic | CriticEnsemble | AdvantageCritic
@@ -410,26 +410,18 @@ def update_actor(
     return {"actor_q": q_sum / n, "reg": reg_sum / n}
 
 
-def sac_steps(cfg: RacingConfig) -> int:
-    """Method ``sac``'s update steps after a round: its recipe's ``updates_per_sample`` times
-    the round's samples (``(n_testing_episodes + explore_episodes) * l_testing_episodes``)."""
-    per_sample = cfg.recipe().updates_per_sample
-    samples = (cfg.n_testing_episodes + cfg.explore_episodes) * cfg.l_testing_episodes
-    return round((1.0 if per_sample is None else per_sample) * samples)
-
-
 def update_sac(
     cfg: RacingConfig, actor: GaussianActor, critic: AnyCritic, temperature: Temperature,
     buffer: FeatureReplayBuffer, opts: tuple[torch.optim.Optimizer, ...],
-    gen: torch.Generator, steps: int, targets: Targets | None,
+    gen: torch.Generator, steps: int, targets: Targets | None, progress: bool = True,
 ) -> dict[str, float]:
     """``steps`` of SAC (:mod:`regq_agent.sac`), each on one replay batch, in
     Stable-Baselines3's order: the temperature's step on the actor's draw, the critics' step
     on the soft TD target (the target critics' min at a draw from the policy at the next
     state, with the temperature before its step), the actor's step on the min of the critics
     at its draw, then the target critics move by ``tau``. ``opts`` are the critic's, the
-    actor's and the temperature's Adam. Returns the mean critic loss, actor Q, policy
-    entropy estimate ``-log pi`` and the last temperature."""
+    actor's and the temperature's Adam; ``progress`` shows a progress bar. Returns the mean
+    critic loss, actor Q, policy entropy estimate ``-log pi`` and the last temperature."""
     rec = cfg.recipe()
     if not isinstance(critic, CriticEnsemble) or targets is None or rec.gamma is None:
         raise ValueError("method sac needs its recipe: twin critics, target critics, gamma")
@@ -437,7 +429,8 @@ def update_sac(
     d, n = actor.action_dim, cfg.batch_size
     target_entropy = -float(d)
     sums = {"critic_loss": 0.0, "actor_q": 0.0, "entropy": 0.0}
-    for _ in tqdm(range(steps), desc="sac updates", unit="step", leave=False):
+    for _ in tqdm(range(steps), desc="sac updates", unit="step", leave=False,
+                  disable=not progress):
         b = buffer.sample(n, gen)
         a_pi, logp = actor.sample(b.feat, b.prev_feat, torch.randn((n, d), generator=gen))
         alpha = temperature.alpha  # before its step, for this batch's critic and actor steps
