@@ -14,7 +14,7 @@ ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = ("regq_agent", "regq_envs")
 #: the one-off studies, each ``python -m studies.<name>`` from the repository root
 STUDIES = ("action_gain", "output_gain", "precision_check", "recheck", "sensitivity",
-           "wrong_way")
+           "state_defaults", "wrong_way")
 
 
 def package_modules(packages: tuple[str, ...] = PACKAGES) -> dict[str, Path]:
