@@ -55,7 +55,7 @@ def test_mixed_starts_and_missing_files_are_refused(tmp_path, capsys):
     for seed in (0, 1):
         _trial(a, seed, [50] * 3, f"s{seed}")
         _trial(b, seed, [50] * 3, "s0")  # seed 1's starts differ, seed 0's match
-    with pytest.raises(UsageError, match="seed 1: .* pair all seeds or none"):
+    with pytest.raises(UsageError, match=r"seed 1: .* pair all seeds or none"):
         compare(trials(a, "regq"), trials(b, "regq"), "default", "a", "b")
     assert main(["--a", str(a), "--b", str(b), "--tracks", "technical",
                  "--out", str(tmp_path / "t.csv")]) == 2
