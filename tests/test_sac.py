@@ -120,9 +120,9 @@ def test_a_sac_run_learns_from_scratch_and_samples_while_collecting(tmp_path):
     assert is_gaussian_state(ck["actor"]) and ck["sac"]["temperature"]["log_alpha"] != 0
     log = ck["state"]["log"][0]  # round 0's updates ran inside it, one per sample once the
     # buffer held a batch (8): every chunk of 10 steps x 2 episodes but none in the last round
-    assert log["sac_steps"] == SAC_TINY.n_testing_episodes * SAC_TINY.l_testing_episodes
+    assert log["online_critic_steps"] == SAC_TINY.n_testing_episodes * SAC_TINY.l_testing_episodes
     assert log["critic_s"] > 0 and "actor_s" not in log and 0 < log["sac_alpha"] < 1
-    assert "sac_steps" not in ck["state"]["log"][1]
+    assert "online_critic_steps" not in ck["state"]["log"][1]
     # the stored actions of round 0 are draws, not the deterministic actor's actions
     buf = ck["buffer"]
     actor = load_actor(out / "pretrained.pt").actor
@@ -188,3 +188,25 @@ def test_online_collection_stores_each_transition_once_and_calls_after_each_chun
     n = cfg.n_testing_episodes
     assert calls == [ONLINE_CHUNK_STEPS * n, ONLINE_CHUNK_STEPS * n, 5 * n]  # 10 + 10 + 5 steps
     assert len(whole) == 25 * n and whole == chunked
+
+
+@pytest.mark.parametrize("method", ["residual", "regq"])
+def test_the_online_schedule_takes_a_rounds_steps_inside_it(tmp_path, method):
+    from regq_agent.racing.greedy import train
+
+    cfg = SAC_TINY.replace(method=method, schedule="online", n_gd_update_critic=7,
+                           n_gd_update_actor=6, eval_episodes=0)
+    train(cfg, tmp_path / "run")
+    ck = load_checkpoint(tmp_path / "run" / "checkpoint.pt")
+    first, last = ck["state"]["log"]
+    every = RECIPES["residual"].actor_every if method == "residual" else 1
+    assert (first["online_critic_steps"], first["online_actor_steps"]) == (7, 6 // every)
+    assert "actor_s" not in first and "online_critic_steps" not in last
+    assert ("residual_abs" in first) == (method == "residual")
+
+
+def test_the_online_schedule_refuses_what_needs_a_round_boundary():
+    with pytest.raises(ValueError, match="schedule 'online' has no round boundary"):
+        SAC_TINY.replace(method="regq", schedule="online", rl_keep_best=True)
+    with pytest.raises(ValueError, match="schedule must be one of rounds, online"):
+        SAC_TINY.replace(schedule="later")

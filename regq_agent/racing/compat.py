@@ -13,7 +13,7 @@ RL_OPTIONS = ("rho_form", "weight_form", "boundary_weight", "critic_warmup_steps
               "explore_episodes", "explore_steer_noise", "critic_layer_norm", "method",
               "td3bc_lambda", "rl_keep_best", "horizon_s", "action_repeat", "critic_form",
               "n_step", "critic_ensemble", "critic_target", "peer_recipe",
-              "ibrl_critics", "residual_bound")
+              "ibrl_critics", "residual_bound", "schedule")
 
 
 def check_compatible(cfg: RacingConfig, other: RacingConfig, source: object,

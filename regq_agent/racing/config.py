@@ -22,26 +22,21 @@ from typing import Any
 from regq_agent.cli import option
 from regq_agent.peers import CRITIC_TARGETS, METHODS, PEER_RECIPES, RECIPES, Recipe, recipe
 from regq_agent.precision import PRECISIONS
+from regq_agent.racing.choices import (
+    ACTION_NAMES,
+    BOUNDARY_MODES,
+    CONTROLS,
+    CRITIC_FORMS,
+    ENV_IDS,
+    OBS,
+    REFERENCES,
+    RHO_FORMS,
+    SCHEDULES,
+    STATE_DIM,
+    WEIGHT_FORMS,
+)
 
 __all__ = ["RacingConfig", "from_dict", "to_dict"]
-
-RHO_FORMS = ("paper", "l2", "loss7")
-#: ``control``: what the agent's action drives (the env's ``control`` argument).
-CONTROLS = ("steer", "steer_pedals")
-#: ``reference``: the env's reference actor, whose action labels the dataset and the regulariser.
-REFERENCES = ("bot", "cautious", "novice")
-#: ``env_id``: the racing env versions a run can use.
-ENV_IDS = ("RegQRacing-v0", "RegQRacing-v1")
-#: ``boundary_mode``: where the critic's boundary samples Q(x, a) = 0 lie.
-BOUNDARY_MODES = ("corners", "per_dimension", "off")
-#: Names of the action dimensions under each control (column suffixes of the diagnostics).
-ACTION_NAMES = {"steer": ("steer",), "steer_pedals": ("steer", "pedal")}
-WEIGHT_FORMS = ("q_ref", "clamped", "constant")
-#: ``obs``: the paper's pixel frames, or the env's state vector (the state track).
-OBS = ("pixels", "state")
-#: Width of RegQRacing's ``obs_type="state"`` vector (tests/test_state_track.py checks it).
-STATE_DIM = 9
-CRITIC_FORMS = ("q", "advantage")
 
 _f = option
 
@@ -104,18 +99,14 @@ class RacingConfig:
     dataset_noise_corr_s: float = _f(
         1.0, "correlation time of that noise (Ornstein-Uhlenbeck), seconds; 0: white noise"
     )
-    finetune_epochs: int = _f(
-        3, "feature-network fine-tuning epochs over the dataset (not in paper)"
-    )
+    finetune_epochs: int = _f(3, "feature-net fine-tuning epochs over the dataset (not in paper)")
     finetune_batch_size: int = _f(32, "images per fine-tuning step (not in the paper)")
     finetune_optimizer: str = _f("adam", "fine-tuning optimiser: 'sgd' (momentum 0.9) or 'adam'")
     finetune_lr: float = _f(3e-4, "fine-tuning learning rate (paper: supervised lr 1e-4)")
     backbone_weights: str | None = _f(
         None, "torchvision googlenet state-dict file for the backbone; none: train from scratch"
     )
-    pretrain_steps: int = _f(
-        2000, "momentum-SGD steps of actor pretraining on loss (7) (not in paper)"
-    )
+    pretrain_steps: int = _f(2000, "actor pretraining steps (momentum SGD, loss (7); not in paper)")
     supervised_lr: float = _f(1e-4, "supervised learning rate (Table I: 1e-4)")
     supervised_momentum: float = _f(0.9, "supervised momentum (Table I: 0.9)")
     soft_update: float = _f(0.1, "soft update coefficient for parameter smoothing (Table I: 0.1)")
@@ -248,6 +239,10 @@ class RacingConfig:
         "their Adam state) before the epoch's updates; the critic and replay keep everything "
         "(a deviation; paper: off)"
     )
+    schedule: str = _f(
+        "rounds", "when the RL steps run: rounds (Algorithm 1: a round's episodes, then its "
+        "critic steps, then its actor steps) or online (the same steps spread over the round, "
+        "between chunks of 10 env steps, as TD3 and SAC run; a deviation; method sac always)")
     method: str = _f(
         "regq", "the actor's learning rule: regq (the paper's eq. (4)), or a peer method "
         "(regq_agent.peers): dagger (regression on the aggregated labelled states, no "
@@ -333,7 +328,8 @@ class RacingConfig:
         problems: list[str] = []
         for name, allowed in (("env_id", ENV_IDS), ("control", CONTROLS),
                               ("reference", REFERENCES), ("boundary_mode", BOUNDARY_MODES),
-                              ("weight_form", WEIGHT_FORMS), ("rho_form", RHO_FORMS)):
+                              ("weight_form", WEIGHT_FORMS), ("rho_form", RHO_FORMS),
+                              ("schedule", SCHEDULES)):
             if getattr(self, name) not in allowed:
                 problems.append(f"{name} must be one of {', '.join(allowed)}, got "
                                 f"{getattr(self, name)!r}")
@@ -341,6 +337,9 @@ class RacingConfig:
             problems.append(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
         elif self.method == "sac" and self.obs != "state":
             problems.append("method sac runs on obs 'state' (from pixels: the sac command)")
+        if self.schedule == "online" and (self.rl_keep_best or self.critic_warmup_steps):
+            problems.append("schedule 'online' has no round boundary for rl_keep_best or "
+                            "critic_warmup_steps")
         if isinstance(self.residual_bound, bool) or not (
                 isinstance(self.residual_bound, int | float) and 0 < self.residual_bound <= 2):
             problems.append(f"residual_bound must be in (0, 2], got {self.residual_bound!r}")

@@ -378,10 +378,10 @@ def run_test_episodes(
     proposal in every episode, the test episodes included (they are Algorithm 1's data
     collection); method ``sac`` draws every action from its policy instead.
 
-    With ``online`` (method ``sac``'s recipe) the transitions go into the buffer every
-    :data:`ONLINE_CHUNK_STEPS` steps instead of at the episodes' end, and ``online(n)`` is
-    called after each chunk with the ``n`` samples just stored: the updates run while the
-    episodes go on, and the actor drives them as it learns.
+    With ``online`` (``schedule`` "online", and method ``sac``) the transitions go into the
+    buffer every :data:`ONLINE_CHUNK_STEPS` steps instead of at the episodes' end, and
+    ``online(n)`` is called after each chunk with the ``n`` samples just stored: the updates
+    run while the episodes go on, and the actor drives them as it learns.
     """
     n, steps = len(envs), cfg.l_testing_episodes
     n_test = cfg.n_testing_episodes

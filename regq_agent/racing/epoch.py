@@ -41,36 +41,70 @@ __all__ = ["DIAG_BATCH", "measure_epoch", "run_epoch"]
 DIAG_BATCH = 1024  # replay rows the per-epoch diagnostics are measured on
 
 
-class OnlineSac:
-    """Method ``sac``'s updates while a round's episodes run (``run_test_episodes``'s
-    ``online``): after each chunk of ``n`` new samples, ``updates_per_sample * n`` steps of
-    :func:`~regq_agent.racing.updates.update_sac` (none until the buffer holds a batch);
-    :meth:`stats` gives their means over the round and the seconds they took."""
+class OnlineUpdates:
+    """A round's RL steps while its episodes run (``run_test_episodes``'s ``online``): method
+    ``sac``'s (:func:`~regq_agent.racing.updates.update_sac`, ``updates_per_sample`` per new
+    sample, none until the buffer holds a batch), or with ``schedule`` "online" any other
+    method's: after each chunk, the critic steps and then the actor steps that bring the
+    round's totals to ``N_GD_UPDATE_CRITIC`` and ``N_GD_UPDATE_ACTOR // actor_every`` times
+    the share of the round's samples stored so far (so a round takes Algorithm 1's steps, in
+    another order). :meth:`stats` gives the round's means and the seconds they took."""
 
-    def __init__(self, run: Run) -> None:
-        self.run, self.steps, self.seconds = run, 0, 0.0
+    def __init__(self, run: Run, epoch: int) -> None:
+        cfg = run.cfg
+        self.run, self.epoch, self.samples, self.seconds = run, epoch, 0, 0.0
+        self.per_round = (cfg.n_testing_episodes + cfg.explore_episodes) * cfg.l_testing_episodes
+        self.done = {"critic": 0, "actor": 0, "sac": 0}
         self.sums: dict[str, float] = {}
         self.last: dict[str, float] = {}
 
+    def _add(self, name: str, steps: int, values: dict[str, float]) -> None:
+        self.done[name] += steps
+        for k, v in values.items():
+            if isinstance(v, float) and not math.isnan(v):
+                self.sums[k] = self.sums.get(k, 0.0) + steps * v
+        self.last.update(values)
+
     def __call__(self, samples: int) -> None:
         run, cfg = self.run, self.run.cfg
-        if len(run.buffer) < cfg.batch_size or run.temperature is None:
+        self.samples += samples
+        if len(run.buffer) < cfg.batch_size:
             return
         t0 = time.perf_counter()
-        n = round((cfg.recipe().updates_per_sample or 1.0) * samples)
-        out = update_sac(cfg, run.actor, run.critic, run.temperature, run.buffer,
-                         run.optimisers(), run.gen, n, run.targets, progress=False)
-        for k in ("critic_loss", "actor_q", "entropy"):
-            self.sums[k] = self.sums.get(k, 0.0) + n * out[k]
-        self.last, self.steps = out, self.steps + n
+        if run.temperature is not None:
+            n = round((cfg.recipe().updates_per_sample or 1.0) * samples)
+            self._add("sac", n, update_sac(cfg, run.actor, run.critic, run.temperature,
+                                           run.buffer, run.optimisers(), run.gen, n,
+                                           run.targets, progress=False))
+        else:
+            share = min(1.0, self.samples / self.per_round)
+            n_c = math.floor(share * cfg.n_gd_update_critic) - self.done["critic"]
+            n_a = math.floor(share * (cfg.n_gd_update_actor // cfg.recipe().actor_every)
+                             ) - self.done["actor"]
+            loss = update_critic(cfg, run.critic, run.acting, run.buffer, run.critic_opt,
+                                 run.gen, n_c, run.proposer, targets=run.targets,
+                                 step0=self.done["critic"], progress=False)
+            self._add("critic", n_c, {"critic_loss": loss})
+            self._add("actor", n_a, update_actor(
+                cfg, run.actor, run.critic, run.buffer, run.actor_opt, run.gen, self.dataset,
+                run.acting, self.epoch * cfg.n_gd_update_actor + self.done["actor"],
+                run.targets, steps=n_a, progress=False))
         self.seconds += time.perf_counter() - t0
 
+    dataset: LabelledDataset | None = None  #: the actor batches' dataset rows (set by run_epoch)
+
     def stats(self) -> dict[str, float]:
-        """The round's mean critic loss, actor Q and entropy estimate, the last temperature,
-        the update steps and their seconds (``critic_s``)."""
-        means = {k: v / max(1, self.steps) for k, v in self.sums.items()}
-        return {**means, "sac_alpha": self.last.get("sac_alpha", math.nan),
-                "sac_steps": self.steps, "critic_s": self.seconds}
+        """The round's step-weighted mean losses and Qs, its steps and their seconds
+        (``critic_s``), and method sac's last temperature."""
+        steps = {"critic_loss": self.done["critic"] or self.done["sac"],
+                 "actor_q": self.done["actor"] or self.done["sac"],
+                 "reg": self.done["actor"], "entropy": self.done["sac"]}
+        out = {k: v / max(1, steps.get(k, 1)) for k, v in self.sums.items()}
+        if "sac_alpha" in self.last:
+            out["sac_alpha"] = self.last["sac_alpha"]
+        return {**out, "online_critic_steps": self.done["critic"] or self.done["sac"],
+                "online_actor_steps": self.done["actor"] or self.done["sac"],
+                "critic_s": self.seconds}
 
 
 def measure_epoch(cfg: RacingConfig, epoch: int, actor: Actor, critic: Critic,
@@ -97,7 +131,10 @@ def run_epoch(run: Run, envs: list[gym.Env], dataset: LabelledDataset, epoch: in
     cfg, st = run.cfg, run.state
     t0 = time.perf_counter()
     if st.tested_epoch != epoch:
-        online = OnlineSac(run) if run.temperature is not None and epoch < cfg.epochs else None
+        online = None
+        if (cfg.schedule == "online" or run.temperature is not None) and epoch < cfg.epochs:
+            online = OnlineUpdates(run, epoch)
+            online.dataset = dataset
         round_ = run_test_episodes(cfg, envs, run.net, run.acting, run.buffer, epoch,
                                    run.chooser(), online)
         st.tests.extend(asdict(r) for r in round_.results)
@@ -130,9 +167,9 @@ def run_epoch(run: Run, envs: list[gym.Env], dataset: LabelledDataset, epoch: in
         if cfg.rl_keep_best:
             entry["restored"] = run.keep_or_restore(epoch, entry["mean_reward"])
             entry["kept_epoch"] = st.best_epoch
-        if online_stats is not None:  # sac: its updates ran inside the round
+        if online_stats is not None:  # the updates ran inside the round (schedule online)
             entry.update(online_stats)
-        elif epoch < cfg.epochs and run.temperature is None:  # the last round only measures
+        elif epoch < cfg.epochs:  # the last round only measures the final actor
             t1 = time.perf_counter()
             warmup = cfg.critic_warmup_steps if epoch == 0 else 0
             entry["critic_loss"] = update_critic(cfg, run.critic, run.acting, run.buffer,
@@ -144,15 +181,15 @@ def run_epoch(run: Run, envs: list[gym.Env], dataset: LabelledDataset, epoch: in
             run.timed("epochs", t0)
             t0 = time.perf_counter()
             run.checkpoint("epochs")  # a kill in the actor phase loses only that phase
-    if epoch < cfg.epochs and run.temperature is None:
+    if epoch < cfg.epochs and online_stats is None:
         t2 = time.perf_counter()
         entry.update(update_actor(cfg, run.actor, run.critic, run.buffer, run.actor_opt,
                                   run.gen, dataset, run.acting, epoch * cfg.n_gd_update_actor,
                                   run.targets))
         entry["actor_s"] = time.perf_counter() - t2
-        if isinstance(run.acting, ResidualActor):  # how far the residual has moved
-            b = run.buffer.sample(DIAG_BATCH, torch.Generator().manual_seed(cfg.seed))
-            entry["residual_abs"] = run.acting.mean_abs_residual(b.feat, b.prev_feat)
+    if epoch < cfg.epochs and isinstance(run.acting, ResidualActor):  # how far it has moved
+        b = run.buffer.sample(DIAG_BATCH, torch.Generator().manual_seed(cfg.seed))
+        entry["residual_abs"] = run.acting.mean_abs_residual(b.feat, b.prev_feat)
     st.partial_epoch = None
     st.log.append(entry)
     row = measure_epoch(cfg, epoch, run.acting, run.critic, run.buffer, dataset, round_)

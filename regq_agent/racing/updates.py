@@ -167,7 +167,7 @@ def update_critic(
     cfg: RacingConfig, critic: AnyCritic, actor: Actor, buffer: FeatureReplayBuffer,
     opt: torch.optim.Optimizer, gen: torch.Generator, steps: int | None = None,
     proposer: Actor | None = None, precompute: bool | None = None,
-    targets: Targets | None = None,
+    targets: Targets | None = None, step0: int = 0, progress: bool = True,
 ) -> float:
     """``steps`` (N_GD_UPDATE_CRITIC) Adam steps on (6) plus ``boundary_weight`` times the
     boundary samples' Q(x, t) = 0 (``boundary_mode``: the corners t1 = (-1, ..., -1) and
@@ -183,13 +183,15 @@ def update_critic(
     sample (``steps * batch_size``); the results agree up to float rounding.
 
     With any critic option off its paper default (:func:`paper_critic` false) the steps are
-    :func:`_update_critic_options`'s; ``targets`` are the recipe's target networks, if any."""
+    :func:`_update_critic_options`'s; ``targets`` are the recipe's target networks, if any, and
+    ``step0`` the critic steps of the round before this call (``schedule`` "online": its policy
+    delay counts across calls). ``progress`` shows a progress bar."""
     if cfg.method == "dagger":
         return math.nan
     steps = cfg.n_gd_update_critic if steps is None else steps
     if not paper_critic(cfg):
         return _update_critic_options(cfg, critic, actor, buffer, opt, gen, steps, proposer,
-                                      targets)
+                                      targets, step0, progress)
     boundary = (cfg.boundary_augmentation and cfg.boundary_weight > 0
                 and cfg.boundary_mode != "off")
     if precompute is None:
@@ -197,7 +199,8 @@ def update_critic(
     actors = [actor] if proposer is None else [actor, proposer]
     cached = next_actions(actors, buffer) if precompute and steps > 0 else None
     total = 0.0
-    for _ in tqdm(range(steps), desc="critic updates", unit="step", leave=False):
+    for _ in tqdm(range(steps), desc="critic updates", unit="step", leave=False,
+                  disable=not progress):
         slots = buffer.sample_slots(cfg.batch_size, gen)
         b = buffer.batch(slots)
         # ---- TD target r + gamma Q(x', pi(x')), with the next state's previous action = c_i
@@ -295,7 +298,7 @@ def _critic_loss(cfg: RacingConfig, critic: AnyCritic, actor: Actor, b: FeatureB
 def _update_critic_options(
     cfg: RacingConfig, critic: AnyCritic, actor: Actor, buffer: FeatureReplayBuffer,
     opt: torch.optim.Optimizer, gen: torch.Generator, steps: int, proposer: Actor | None,
-    targets: Targets | None,
+    targets: Targets | None, step0: int = 0, progress: bool = True,
 ) -> float:
     """:func:`update_critic` with the critic options (:mod:`regq_agent.critics`,
     :mod:`regq_agent.peers`): spans of ``n_step`` decisions of ``action_repeat`` env steps from
@@ -315,7 +318,8 @@ def _update_critic_options(
     t_critic = critic if targets is None else targets.critic
     t_actor = actor if targets is None else targets.actor
     total = 0.0
-    for step in tqdm(range(steps), desc="critic updates", unit="step", leave=False):
+    for step in tqdm(range(step0, step0 + steps), desc="critic updates", unit="step",
+                     leave=False, disable=not progress):
         slots = buffer.sample_decision_slots(cfg.batch_size, cfg.action_repeat, gen)
         span = buffer.span(slots, length)
         b = span.batch
@@ -358,6 +362,7 @@ def update_actor(
     cfg: RacingConfig, actor: Actor, critic: AnyCritic, buffer: FeatureReplayBuffer,
     opt: torch.optim.Optimizer, gen: torch.Generator, dataset: LabelledDataset | None = None,
     acting: Actor | None = None, step0: int = 0, targets: Targets | None = None,
+    steps: int | None = None, progress: bool = True,
 ) -> dict[str, float]:
     """N_GD_UPDATE_ACTOR Adam steps maximising (3): Q(x, pi) - alpha w(x) rho(pi, ref); a
     recipe with a policy delay (TD3+BC: one actor step per 2 critic steps) takes
@@ -370,14 +375,17 @@ def update_actor(
         step0: actor steps taken before this call (for the lr warm-up).
         targets: the recipe's target networks; the target actor follows the acting actor
             by ``tau`` after each step.
+        steps: the actor steps to take (``None``: ``N_GD_UPDATE_ACTOR // actor_every``).
+        progress: show a progress bar.
     """
     rec = cfg.recipe()
-    n_steps = cfg.n_gd_update_actor // rec.actor_every
+    n_steps = cfg.n_gd_update_actor // rec.actor_every if steps is None else steps
     critic.requires_grad_(False)
     need_q_ref = cfg.method == "qfilter" or (
         cfg.method == "regq" and cfg.alpha > 0 and cfg.weight_form != "constant")
     q_sum = reg_sum = 0.0
-    for k in tqdm(range(n_steps), desc="actor updates", unit="step", leave=False):
+    for k in tqdm(range(n_steps), desc="actor updates", unit="step", leave=False,
+                  disable=not progress):
         if cfg.actor_lr_warmup_steps:
             for group in opt.param_groups:
                 group["lr"] = cfg.actor_lr * min(1.0, (step0 + k + 1) / cfg.actor_lr_warmup_steps)
