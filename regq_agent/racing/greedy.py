@@ -25,6 +25,7 @@ per step (batched inference is several times faster on a CPU than N single frame
 from __future__ import annotations
 
 import copy
+import math
 import time
 from dataclasses import asdict
 from pathlib import Path
@@ -109,6 +110,7 @@ __all__ = [  # re-exported from racing.data, racing.results and racing.updates
 ]
 
 DATASET = "dataset.npz"
+PLOT_EVERY_S = 60.0  # a run redraws its figures at most this often until its last publish
 
 
 # ----------------------------------------------------------------------------------------------
@@ -144,6 +146,7 @@ class Run:
         self.proposer: Actor | None = None  # ibrl: the frozen pretrained actor
         self.targets: Targets | None = None  # the recipe's target networks (tau < 1)
         self.best: dict[str, Any] | None = None  # rl_keep_best: the kept actor's state
+        self.drawn_at = -math.inf  # when publish last drew the figures (perf_counter)
 
     def restore(self, source: Path, same_run: bool) -> None:
         """Load a checkpoint: this run's own (resume) or another run's pretrained actor."""
@@ -262,17 +265,24 @@ class Run:
             self.acting.load_state_dict(kept["acting"])
         return True
 
-    def publish(self) -> dict[str, Any]:
-        """Rewrite the run's result files from the state; returns the summary."""
+    def publish(self, plots: bool | None = None) -> dict[str, Any]:
+        """Rewrite the run's result files from the state; returns the summary. The figures
+        (fig3.png, critic_q.png: seconds each) are redrawn where ``plots`` is True, and where
+        it is ``None`` once :data:`PLOT_EVERY_S` have passed since they were last drawn."""
         st, out = self.state, self.out
+        now = time.perf_counter()
+        draw = plots if plots is not None else now - self.drawn_at >= PLOT_EVERY_S
+        if draw:
+            self.drawn_at = now
         info = {**st.stage_info, "epoch_log": st.log, "explore_samples": st.explore_samples}
         summary = write_results(out, self.cfg, episode_rows(st.bot), episode_rows(st.tests),
-                                st.timings, info)
+                                st.timings, info, plot=draw)
         if st.diagnostics:
             write_csv(out / "diagnostics.csv", diag.diagnostic_columns(self.cfg.action_names),
                       st.diagnostics)
         if st.q_curves:
             write_csv(out / "critic_q.csv", tuple(st.q_curves[0]), st.q_curves)  # epoch first
+        if st.q_curves and draw:
             diag.plot_q_curves(out / "critic_q.png", st.q_curves,
                                title=f"Q(x, a) of four fixed states after each epoch's updates, "
                                      f"alpha {self.cfg.alpha:g}, seed {self.cfg.seed}",
@@ -320,7 +330,7 @@ def _train(cfg: RacingConfig, out: Path, resume: bool, init_from: Path | None) -
 
     data = stage_supervised(run)  # 1.-4.: baseline, dataset, features, pretraining
     if cfg.stop_after_pretrain and run.state.epoch == 0 and run.state.tested_epoch is None:
-        return run.publish()
+        return run.publish(plots=True)
     if cfg.dataset_in_replay and run.state.dataset_in_replay is None:
         stage_dataset_in_replay(run)
     dataset = data or dataset_features(cfg, run.net, out, init_from)
@@ -345,14 +355,14 @@ def _train(cfg: RacingConfig, out: Path, resume: bool, init_from: Path | None) -
                 t0 = time.perf_counter()
                 evaluate_points(out, cfg, due, pool)
                 run.timed("curve", t0)
-        summary = run.publish()
+        summary = run.publish(plots=True)
         # ---- 6. (not in Algorithm 1) the fixed evaluation set: starts spread along the lap
         if cfg.eval_episodes and not (out / EVALUATION_FILE).exists():
             t0 = time.perf_counter()
             evaluate_run(out, cfg.eval_episodes, EVALUATION_SEED, threads=cfg.torch_threads,
                          pool=pool, reuse=written(out, cfg))  # the last curve point's actors
             run.timed("evaluation", t0)
-            summary = run.publish()
+            summary = run.publish(plots=True)
     finally:
         pool.close()
     write_json(out / "done.json", {"epochs_tested": summary["epochs_tested"],

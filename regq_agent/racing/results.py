@@ -79,13 +79,13 @@ def read_metrics(run: Path) -> tuple[list[EpisodeResult], list[EpisodeResult]]:
 
 def write_results(out: Path, cfg: RacingConfig, bot: list[EpisodeResult],
                   tests: list[EpisodeResult], timings: dict[str, float],
-                  stage_info: dict[str, Any] | None = None) -> dict[str, Any]:
-    """Write metrics.csv, summary.json and fig3.png (each replaced atomically)."""
+                  stage_info: dict[str, Any] | None = None, plot: bool = True) -> dict[str, Any]:
+    """Write metrics.csv, summary.json and (``plot``) fig3.png, each replaced atomically."""
     write_csv(out / "metrics.csv", [f.name for f in fields(EpisodeResult)],
               [asdict(r) for r in bot + tests])
     summary = summarise(cfg, bot, tests, timings, stage_info)
     write_json(out / "summary.json", summary)
-    if tests:
+    if tests and plot:
         from regq_agent.experiments.plots import plot_epochs
 
         plot_epochs(out / "fig3.png", {f"alpha={cfg.alpha:g}": tests}, bot,
