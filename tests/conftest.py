@@ -17,3 +17,26 @@ TINY = PRESETS["smoke"].replace(
     n_gd_update_actor=4, batch_size=8, replay_capacity=400, actor_hidden=(16,),
     critic_hidden=(16,), torch_threads=1, report_videos=False,
 )
+
+
+def killed_and_resumed(monkeypatch, module, name, cfg, out, call: int = 2) -> None:
+    """Train ``cfg`` into ``out`` with ``module.name`` raising ``KeyboardInterrupt`` on its
+    ``call``-th call (a kill inside a later epoch, after earlier ones were checkpointed), then
+    resume the run to its end with the real function."""
+    import pytest
+
+    from regq_agent.racing import greedy
+
+    real, calls = getattr(module, name), {"n": 0}
+
+    def dying(*args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] == call:
+            raise KeyboardInterrupt
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(module, name, dying)
+    with pytest.raises(KeyboardInterrupt):
+        greedy.train(cfg, out)
+    monkeypatch.setattr(module, name, real)
+    greedy.train(cfg, out, resume=True)

@@ -24,7 +24,7 @@ from regq_agent.racing.config import RacingConfig
 from regq_agent.racing.curve import due_points, samples_learned
 from regq_agent.residual import ResidualActor, is_residual_state
 from regq_agent.run import main
-from tests.conftest import TINY
+from tests.conftest import TINY, killed_and_resumed
 
 STATE_TINY = TINY.replace(obs="state", epochs=1)
 
@@ -111,20 +111,8 @@ def test_a_killed_residual_run_resumes_to_the_same_weights(tmp_path, monkeypatch
     cfg = STATE_TINY.replace(method="residual", epochs=2, eval_episodes=0)
     whole, broken = tmp_path / "whole", tmp_path / "broken"
     greedy.train(cfg, whole)
-    calls = {"n": 0}
-    real = epoch.update_actor
-
-    def dying(*args, **kwargs):
-        calls["n"] += 1
-        if calls["n"] == 2:  # die in epoch 1's actor phase, after epoch 0 was checkpointed
-            raise KeyboardInterrupt
-        return real(*args, **kwargs)
-
-    monkeypatch.setattr(epoch, "update_actor", dying)
-    with pytest.raises(KeyboardInterrupt):
-        greedy.train(cfg, broken)
-    monkeypatch.setattr(epoch, "update_actor", real)
-    greedy.train(cfg, broken, resume=True)
+    # die in epoch 1's actor phase, after epoch 0 was checkpointed
+    killed_and_resumed(monkeypatch, epoch, "update_actor", cfg, broken)
     a = load_checkpoint(whole / "checkpoint.pt")["actor"]
     b = load_checkpoint(broken / "checkpoint.pt")["actor"]
     assert a.keys() == b.keys() and any(k.startswith("delta.") for k in a)

@@ -31,7 +31,7 @@ from regq_agent.sac import (
     squashed_log_prob,
     temperature_loss,
 )
-from tests.conftest import TINY
+from tests.conftest import TINY, killed_and_resumed
 
 SAC_TINY = TINY.replace(obs="state", method="sac", epochs=1, control="steer_pedals")
 
@@ -139,20 +139,9 @@ def test_a_killed_sac_run_resumes_to_the_same_weights(tmp_path, monkeypatch):
     cfg = SAC_TINY.replace(epochs=2, eval_episodes=0)
     whole, broken = tmp_path / "whole", tmp_path / "broken"
     greedy.train(cfg, whole)
-    calls = {"n": 0}
-    real = epoch.update_sac
-
-    def dying(*args, **kwargs):
-        calls["n"] += 1
-        if calls["n"] == 2:  # die in epoch 1's updates, after epoch 0 was checkpointed
-            raise KeyboardInterrupt
-        return real(*args, **kwargs)
-
-    monkeypatch.setattr(epoch, "update_sac", dying)
-    with pytest.raises(KeyboardInterrupt):
-        greedy.train(cfg, broken)
-    monkeypatch.setattr(epoch, "update_sac", real)
-    greedy.train(cfg, broken, resume=True)
+    # two update calls a round (chunks of 10 and 5 steps): die in epoch 1's first, after
+    # epoch 0 was checkpointed
+    killed_and_resumed(monkeypatch, epoch, "update_sac", cfg, broken, call=3)
     a, b = load_checkpoint(whole / "checkpoint.pt"), load_checkpoint(broken / "checkpoint.pt")
     for part in ("actor", "critic"):
         assert all(torch.equal(a[part][k], b[part][k]) for k in a[part]), part
