@@ -14,13 +14,17 @@ One torch thread throughout, so each figure is one core's. In order:
    ``--epochs`` set so that the rounds' samples reach ``--samples``, as a child process: its
    wall-clock (s), CPU time and the run's own time per stage (bot baseline, dataset,
    pretraining, epochs, curve points, the final evaluation set);
-3. SB3 SAC again (the contenders alternate), and the mean of both SAC windows.
+3. SB3 SAC again (the contenders alternate), and the mean of both SAC windows;
+4. beside each SB3 window, the trainer's own ``--method sac`` (online, one update per sample,
+   the same widths and batch) on one env for ``--sac-samples`` samples after a warm-up, through
+   the trainer's code (lockstep driver, chunked replay stores, ``update_sac``): SAC against
+   SAC at the same updates per sample.
 
 Prints and writes ``benchmarks/results/state_trial_<vendor>.json``: ``trial_wall_s``,
 ``seed_trials_per_core_hour`` (3600 / the trial's wall-clock on one thread), the epochs'
 samples/s (test rounds and updates, the part of a trial that SB3's figure covers), SB3's
-samples/s and their ratio. The machine must be otherwise quiet: a second job on the cores
-makes the figures another's.
+samples/s and their ratio, and the trainer's SAC's samples/s and its ratio to SB3's. The
+machine must be otherwise quiet: a second job on the cores makes the figures another's.
 """
 
 from __future__ import annotations
@@ -57,6 +61,32 @@ def sac_samples_per_s(control: str, reference: str, hidden: tuple[int, ...], bat
     return rate
 
 
+def our_sac_samples_per_s(control: str, reference: str, samples: int) -> float:
+    """The trainer's method ``sac`` (online, one update per sample) on one env: env samples/s
+    over ``samples`` samples after a 300-sample warm-up, in a throw-away run folder."""
+    import tempfile
+
+    from regq_agent.racing.data import make_env, run_test_episodes
+    from regq_agent.racing.epoch import OnlineUpdates
+    from regq_agent.racing.greedy import Run
+
+    timed = PRESETS["state"].replace(method="sac", control=control, reference=reference,
+                                     n_testing_episodes=1, l_testing_episodes=samples)
+    warm = timed.replace(l_testing_episodes=300)
+    with tempfile.TemporaryDirectory() as tmp:
+        run = Run(timed, Path(tmp))
+        run.start_targets()
+        envs = [make_env(timed)]
+        run_test_episodes(warm, envs, run.net, run.acting, run.buffer, 0,
+                          online=OnlineUpdates(run, 0))
+        t0 = time.perf_counter()
+        run_test_episodes(timed, envs, run.net, run.acting, run.buffer, 1,
+                          online=OnlineUpdates(run, 1))
+        rate = samples / (time.perf_counter() - t0)
+        envs[0].close()
+    return rate
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--out", type=Path, default=Path("runs/state_trial"),
@@ -80,6 +110,8 @@ def main(argv: list[str] | None = None) -> int:
     sac = [sac_samples_per_s(args.control, args.reference, cfg.critic_hidden, cfg.batch_size,
                              args.sac_samples)]
     print(f"SB3 SAC: {sac[0]:.1f} samples/s")
+    mine = [our_sac_samples_per_s(args.control, args.reference, args.sac_samples)]
+    print(f"the trainer's SAC: {mine[0]:.1f} samples/s")
     command = [sys.executable, "-m", "regq_agent.run", "racing", "--preset", "state",
                "--method", args.method, "--control", args.control, "--reference",
                args.reference, "--epochs", str(epochs), "--torch-threads", "1",
@@ -92,6 +124,8 @@ def main(argv: list[str] | None = None) -> int:
     sac.append(sac_samples_per_s(args.control, args.reference, cfg.critic_hidden,
                                  cfg.batch_size, args.sac_samples))
     print(f"SB3 SAC again: {sac[1]:.1f} samples/s")
+    mine.append(our_sac_samples_per_s(args.control, args.reference, args.sac_samples))
+    print(f"the trainer's SAC again: {mine[1]:.1f} samples/s")
     summary = json.loads((args.out / "summary.json").read_text())
     timings = summary.get("timings_s", {})
     learned = epochs * per_round
@@ -105,6 +139,8 @@ def main(argv: list[str] | None = None) -> int:
     rec.add("epochs_samples_per_s", round(ours, 1))
     rec.add("sac_samples_per_s", [round(s, 1) for s in sac])
     rec.add("ratio_to_sac", round(ours / sac_rate, 2))
+    rec.add("our_sac_samples_per_s", [round(s, 1) for s in mine])
+    rec.add("our_sac_ratio_to_sb3", round(sum(mine) / len(mine) / sac_rate, 2))
     for stage, seconds in timings.items():
         rec.add(f"stage_{stage}_s", seconds)
     ev = json.loads((args.out / "evaluation.json").read_text())["returns"]
