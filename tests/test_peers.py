@@ -83,7 +83,7 @@ def test_each_published_recipe_holds_its_papers_settings():
     # regq and dagger have no other recipe; "shared" gives every method the paper's critic
     for method in ("regq", "dagger"):
         assert recipe(method, "published") == Recipe()
-    for method in RECIPES:
+    for method in set(RECIPES) - {"sac"}:  # sac has no shared-critic form
         assert recipe(method, "shared") == Recipe()
     assert recipe("regq", "published", 3, "min_pair") == Recipe(ensemble=3, target="min_pair",
                                                                actor_q="mean")

@@ -123,6 +123,30 @@ def measure_epoch(cfg: RacingConfig, epoch: int, actor: Actor, critic: Critic,
             "mean_abs_ref": round_.mean_abs_ref, **round_.per_dimension}
 
 
+def _test_round(run: Run, envs: list[gym.Env], dataset: LabelledDataset, epoch: int) -> None:
+    """:func:`run_epoch`'s test episodes into the buffer (with the updates inside them under
+    ``schedule`` "online" and for method sac), recorded and checkpointed."""
+    cfg, st = run.cfg, run.state
+    t0 = time.perf_counter()
+    online = None
+    if (cfg.schedule == "online" or run.temperature is not None) and epoch < cfg.epochs:
+        online = OnlineUpdates(run, epoch)
+        online.dataset = dataset
+    round_ = run_test_episodes(cfg, envs, run.net, run.acting, run.buffer, epoch,
+                               run.chooser(), online)
+    st.tests.extend(asdict(r) for r in round_.results)
+    st.rounds[epoch] = {k: v for k, v in asdict(round_).items() if k != "results"}
+    if online is not None:  # the updates ran inside the round: their means
+        st.rounds[epoch]["online"] = online.stats()
+    if st.probe_states is None:  # fixed states for the Q(x, a) plot
+        st.probe_states = diag.pick_probe_states(
+            run.buffer.sample(DIAG_BATCH, torch.Generator().manual_seed(cfg.seed)))
+    st.tested_epoch = epoch
+    run.timed("epochs", t0)
+    run.checkpoint("epochs")  # the episodes are in the buffer: a kill now loses nothing
+    run.publish()
+
+
 def run_epoch(run: Run, envs: list[gym.Env], dataset: LabelledDataset, epoch: int) -> float:
     """One epoch of Algorithm 1: test episodes (skipped if already in the buffer), critic
     updates (skipped if checkpointed already), actor updates (none after the last test
@@ -131,23 +155,7 @@ def run_epoch(run: Run, envs: list[gym.Env], dataset: LabelledDataset, epoch: in
     cfg, st = run.cfg, run.state
     t0 = time.perf_counter()
     if st.tested_epoch != epoch:
-        online = None
-        if (cfg.schedule == "online" or run.temperature is not None) and epoch < cfg.epochs:
-            online = OnlineUpdates(run, epoch)
-            online.dataset = dataset
-        round_ = run_test_episodes(cfg, envs, run.net, run.acting, run.buffer, epoch,
-                                   run.chooser(), online)
-        st.tests.extend(asdict(r) for r in round_.results)
-        st.rounds[epoch] = {k: v for k, v in asdict(round_).items() if k != "results"}
-        if online is not None:  # the updates ran inside the round: their means
-            st.rounds[epoch]["online"] = online.stats()
-        if st.probe_states is None:  # fixed states for the Q(x, a) plot
-            st.probe_states = diag.pick_probe_states(
-                run.buffer.sample(DIAG_BATCH, torch.Generator().manual_seed(cfg.seed)))
-        st.tested_epoch = epoch
-        run.timed("epochs", t0)
-        run.checkpoint("epochs")  # the episodes are in the buffer: a kill now loses nothing
-        run.publish()
+        _test_round(run, envs, dataset, epoch)
     info = dict(st.rounds.get(epoch, {"explore_steps": 0, "mean_abs_action": math.nan,
                                       "mean_abs_ref": math.nan}))
     online_stats = info.pop("online", None)
