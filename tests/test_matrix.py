@@ -291,3 +291,15 @@ def test_a_cell_without_a_floor_plots_its_controls_floor_under_that_cells_name(t
         "SB3 SAC (from scratch; the novice-steer_pedals floor)": {5: [[10.0]]}}
     assert mc._sac_curves(novice, [cautious]) == {"SB3 SAC (from scratch)": {5: [[10.0]]}}
     assert mc._sac_curves(cautious) == {}
+
+
+def test_sac_from_scratch_has_no_gain_over_a_start_even_where_it_records_its_first_actor():
+    from regq_agent.experiments.benchmark import benchmark_rows
+
+    bot = [100.0, 200.0, 400.0]
+    ours = _floor_eval("novice", "sac", 0, [b * 0.9 for b in bot], [b * 0.7 for b in bot], bot)
+    ours["returns"]["pretrained"] = [0.0, 0.0, 0.0]  # the trainer's sac: its initial actor
+    dagger = _floor_eval("novice", "dagger", 0, [b * 0.7 for b in bot], [b * 0.7 for b in bot],
+                         bot)
+    row = next(r for r in benchmark_rows([ours, dagger], reps=50) if r["method"] == "sac")
+    assert row["gain_vs_pretrained"] is None and row["gain_vs_dagger"] == pytest.approx(20.0)

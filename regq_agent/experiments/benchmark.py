@@ -294,7 +294,9 @@ def _row(group: Sequence[dict[str, Any]], evals: Sequence[dict[str, Any]], seed:
     statuses = [start_status(e, committed, remade) for e in group]
     # the pretrained actor and DAgger are the baselines: neither states a gain over itself;
     # a gain over the run's own pretrained actor (its own file) needs no start check
-    pre = None if first["method"] == "pretrained" else _array(group, "pretrained")
+    # from scratch (sac): its "pretrained" actor is its initial one, no start to gain over
+    pre = (None if first["method"] in ("pretrained", "sac", SB3_SAC)
+           else _array(group, "pretrained"))
     partners = [None if first["method"] == "dagger" else _dagger_partner(e, evals)
                 for e in group]
     paired = all(p is not None and starts_pair(e, p, remade)
