@@ -108,6 +108,7 @@ def test_one_update_moves_the_targets_by_tau_and_the_temperature():
         assert torch.allclose(v, 0.995 * old_target[k] + 0.005 * new[k], atol=1e-7), k
 
 
+@pytest.mark.slow
 def test_a_sac_run_learns_from_scratch_and_samples_while_collecting(tmp_path):
     from regq_agent.racing.greedy import train
 
@@ -179,6 +180,7 @@ def test_online_collection_stores_each_transition_once_and_calls_after_each_chun
     assert len(whole) == 25 * n and whole == chunked
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", ["residual", "regq"])
 def test_the_online_schedule_takes_a_rounds_steps_inside_it(tmp_path, method):
     from regq_agent.racing.greedy import train
