@@ -29,7 +29,7 @@ from regq_envs.atomic import write_csv, write_json
 from regq_envs.racing.evaluation import EVALUATION_EPISODES, EVALUATION_SEED
 
 __all__ = ["CURVE_COLUMNS", "CURVE_FILE", "curve_file", "curve_rows", "due_points",
-           "evaluate_points", "samples_learned", "written"]
+           "evaluate_points", "samples_learned", "samples_per_round", "written"]
 
 CURVE_FILE = "curve.csv"
 #: ``curve.csv``'s columns: the point, the exact samples, and per actor the mean % of the bot.
@@ -42,12 +42,16 @@ def curve_file(point: int) -> str:
     return f"curve_{point}.json"
 
 
+def samples_per_round(cfg: RacingConfig) -> int:
+    """Env samples one epoch's round collects: its test and exploration episodes' steps."""
+    return (cfg.n_testing_episodes + cfg.explore_episodes) * cfg.l_testing_episodes
+
+
 def samples_learned(cfg: RacingConfig, epoch: int) -> int:
     """The env samples the acting actor has learned from once ``epoch`` has finished: the
     steps of test rounds 0 .. epoch (the last round, ``epoch == epochs``, adds none: no
     update reads it)."""
-    per_round = (cfg.n_testing_episodes + cfg.explore_episodes) * cfg.l_testing_episodes
-    return min(epoch + 1, cfg.epochs) * per_round
+    return min(epoch + 1, cfg.epochs) * samples_per_round(cfg)
 
 
 def due_points(cfg: RacingConfig, epoch: int, done: Sequence[int]) -> list[int]:

@@ -337,8 +337,8 @@ class LockstepActor:
                                      torch.from_numpy(self.pre_noise[t]))
             else:
                 a_t = self.actor(self._feat, self._prev)
-            if self.pre_noise is not None and not isinstance(self.actor, GaussianActor):
-                a_t = (a_t + torch.from_numpy(self.pre_noise[t]).to(a_t.device)).clamp(-1, 1)
+                if self.pre_noise is not None:
+                    a_t = (a_t + torch.from_numpy(self.pre_noise[t]).to(a_t.device)).clamp(-1, 1)
             if self.chooser is not None:
                 prev_a = None if t == 0 else torch.from_numpy(self.actions[t - 1])
                 a_t = self.chooser(self._feat, self._prev, a_t, prev_a)

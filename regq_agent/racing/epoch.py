@@ -3,7 +3,7 @@
 Algorithm 1's epoch: the test episodes feed the replay buffer, then the critic's steps, then
 the actor's. Method ``sac`` has no phases: its updates
 (:func:`regq_agent.racing.updates.update_sac`) run inside the round, while its policy's draws
-collect the round's episodes (:class:`OnlineSac`), as its recipe has them.
+collect the round's episodes (:class:`OnlineUpdates`), as its recipe has them.
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ import regq_agent.racing.diagnostics as diag
 from regq_agent.critics import step_discount
 from regq_agent.networks import Actor, Critic
 from regq_agent.racing.config import RacingConfig
+from regq_agent.racing.curve import samples_per_round
 from regq_agent.racing.data import LabelledDataset, TestRound, run_test_episodes
 from regq_agent.racing.replay import FeatureReplayBuffer
 from regq_agent.racing.results import episode_rows
@@ -50,10 +51,10 @@ class OnlineUpdates:
     the share of the round's samples stored so far (so a round takes Algorithm 1's steps, in
     another order). :meth:`stats` gives the round's means and the seconds they took."""
 
-    def __init__(self, run: Run, epoch: int) -> None:
-        cfg = run.cfg
-        self.run, self.epoch, self.samples, self.seconds = run, epoch, 0, 0.0
-        self.per_round = (cfg.n_testing_episodes + cfg.explore_episodes) * cfg.l_testing_episodes
+    def __init__(self, run: Run, epoch: int, dataset: LabelledDataset | None = None) -> None:
+        self.run, self.epoch, self.dataset = run, epoch, dataset  # dataset: actor batches' rows
+        self.samples, self.seconds = 0, 0.0
+        self.per_round = samples_per_round(run.cfg)
         self.done = {"critic": 0, "actor": 0, "sac": 0}
         self.sums: dict[str, float] = {}
         self.last: dict[str, float] = {}
@@ -90,8 +91,6 @@ class OnlineUpdates:
                 run.acting, self.epoch * cfg.n_gd_update_actor + self.done["actor"],
                 run.targets, steps=n_a, progress=False))
         self.seconds += time.perf_counter() - t0
-
-    dataset: LabelledDataset | None = None  #: the actor batches' dataset rows (set by run_epoch)
 
     def stats(self) -> dict[str, float]:
         """The round's step-weighted mean losses and Qs, its steps and their seconds
@@ -130,8 +129,7 @@ def _test_round(run: Run, envs: list[gym.Env], dataset: LabelledDataset, epoch: 
     t0 = time.perf_counter()
     online = None
     if (cfg.schedule == "online" or run.temperature is not None) and epoch < cfg.epochs:
-        online = OnlineUpdates(run, epoch)
-        online.dataset = dataset
+        online = OnlineUpdates(run, epoch, dataset)
     round_ = run_test_episodes(cfg, envs, run.net, run.acting, run.buffer, epoch,
                                run.chooser(), online)
     st.tests.extend(asdict(r) for r in round_.results)
